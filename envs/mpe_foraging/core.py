@@ -1,0 +1,253 @@
+"""The batched core: B foraging worlds stepped at once.
+
+The rules, in the order one step applies them (all positions in metres, velocities in m/s):
+
+1. forces on the pre-move positions: the action (``discrete``: one of no-op, +x, -x, +y, -y times
+   ``accel_m_s2``; ``velocity``: the acceleration that reaches the desired velocity, capped at ``accel_m_s2``)
+   plus MPE's softplus contact forces between agents (equal and opposite) and from blocks (blocks don't move);
+2. MPE integration ``v <- (1 - damping) v + F/m dt``, the speed clipped to ``max_speed_per_step_m / dt``,
+   ``x <- x + v dt``; walls clamp the centre to the arena less one agent radius and stop the normal velocity;
+3. deposit: an agent that held a resource at the start of the step and now overlaps the nest drops it; it
+   counts as collected;
+4. pick-up: each agent that was empty at the start of the step, in index order, takes the lowest-index
+   resource on the ground within ``agent + resource radius`` of the segment it moved along this step (so a
+   0.2 m/step agent cannot skip a 0.015 m resource); one resource per agent, one agent per resource;
+5. contacts on the new positions: C_i = agents and blocks agent i overlaps; a pair that stays in contact
+   over consecutive steps is one collision;
+6. the observation (observation.py) and the reward (paper eq. 5 and 6) on the new state;
+7. counters and checkpoints; ``terminated`` when every resource is collected, ``truncated`` at ``max_steps``.
+
+The core never resets a world by itself: the views do, so each owns its seeding and autoreset.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _kernels as K
+from .config import ForagingConfig
+from .layouts import generate_layouts, start_positions
+from .observation import ObservationLayout
+
+N_ACTIONS = 5  # no-op, +x, -x, +y, -y
+COUNTERS = ("step", "collected", "pickups", "agent_collisions", "block_collisions")
+PARALLEL_MIN_WORLDS = 64  # below this the serial kernel is faster (dispatch and barrier costs)
+
+
+class ActionError(ValueError):
+    """An action has the wrong shape, type or value. The message names what is wrong."""
+
+
+@dataclass
+class WorldState:
+    """State of B worlds. Arrays have the batch of worlds as leading axis.
+
+    held[b, i] is the index of the resource agent i carries, or -1. res_pos holds the ground position of each
+    resource, or a far sentinel once it is carried or collected; res_status is 0 on the ground, 1 carried,
+    2 collected. counters columns are COUNTERS. collected_at[b, k] is the number collected at step
+    (k + 1) * metrics_interval, -1 until that step is reached.
+    """
+
+    pos: np.ndarray  # (B, N, 2) float32
+    vel: np.ndarray  # (B, N, 2) float32
+    held: np.ndarray  # (B, N) int64
+    res_pos: np.ndarray  # (B, M, 2) float32
+    res_status: np.ndarray  # (B, M) int8
+    blocks: np.ndarray  # (B, K, 2) float32
+    contact_aa: np.ndarray  # (B, N, N) bool, upper triangle used
+    contact_ab: np.ndarray  # (B, N, K) bool
+    counters: np.ndarray  # (B, 5) int32
+    collected_at: np.ndarray  # (B, C) int32
+
+    @classmethod
+    def zeros(cls, config: ForagingConfig, n_worlds: int) -> "WorldState":
+        B, N, M, Kb = n_worlds, config.n_agents, config.n_resources, config.n_blocks
+        return cls(
+            pos=np.zeros((B, N, 2), np.float32),
+            vel=np.zeros((B, N, 2), np.float32),
+            held=np.full((B, N), -1, np.int64),
+            res_pos=np.full((B, M, 2), K.SENTINEL, np.float32),
+            res_status=np.zeros((B, M), np.int8),
+            blocks=np.zeros((B, Kb, 2), np.float32),
+            contact_aa=np.zeros((B, N, N), np.bool_),
+            contact_ab=np.zeros((B, N, Kb), np.bool_),
+            counters=np.zeros((B, len(COUNTERS)), np.int32),
+            collected_at=np.full((B, config.n_checkpoints), -1, np.int32),
+        )
+
+    def copy(self) -> "WorldState":
+        return WorldState(**{f.name: getattr(self, f.name).copy() for f in dataclasses.fields(self)})
+
+    def counter(self, name: str) -> np.ndarray:
+        """(B,) view of one counter column, by name (see COUNTERS)."""
+        return self.counters[:, COUNTERS.index(name)]
+
+    @property
+    def n_worlds(self) -> int:
+        return self.pos.shape[0]
+
+
+@dataclass
+class StepResult:
+    """What one step returns for B worlds. Arrays are owned by the world and overwritten by the next step."""
+
+    obs: np.ndarray  # (B, N, D) float32
+    rewards: np.ndarray  # (B, N) float32, per agent (eq. 5 + eq. 6)
+    terminated: np.ndarray  # (B,) bool: every resource collected
+    truncated: np.ndarray  # (B,) bool: max_steps reached
+    pickups: np.ndarray  # (B,) int32, this step
+    deposits: np.ndarray  # (B,) int32, this step
+
+
+def kernel_params(config: ForagingConfig) -> np.ndarray:
+    """The float32 parameter vector the kernels read (indices in _kernels.P_*)."""
+    p = np.zeros(K.N_PARAMS, np.float32)
+    p[K.P_DT] = config.dt_s
+    p[K.P_DAMP] = config.damping
+    p[K.P_INV_MASS] = 1.0 / config.agent_mass_kg
+    p[K.P_ACCEL] = config.accel_m_s2
+    p[K.P_VMAX] = config.max_speed_m_s
+    p[K.P_CF] = config.contact_force
+    p[K.P_MARGIN] = config.contact_margin_m
+    p[K.P_R_AGENT] = config.agent_radius_m
+    p[K.P_R_BLOCK] = config.block_radius_m
+    p[K.P_WALL] = config.wall_limit_m
+    p[K.P_DEPOSIT] = config.deposit_radius_m
+    p[K.P_PICKUP] = config.pickup_radius_m
+    p[K.P_SENSE] = config.sensing_radius_m
+    p[K.P_R_COLL] = config.r_coll
+    p[K.P_R_DIS] = config.r_dis
+    p[K.P_R_HOLD] = config.r_hold
+    p[K.P_R_DEP] = config.r_dep
+    p[K.P_HOLD_MODE] = 1.0 if config.hold_reward == "holding" else 0.0
+    p[K.P_SHARE] = 1.0 if config.share_detections else 0.0
+    p[K.P_MAX_STEPS] = config.max_steps
+    p[K.P_INTERVAL] = config.metrics_interval
+    return p
+
+
+def reset_worlds(config: ForagingConfig, state: WorldState, layout_seeds, idx=None) -> None:
+    """Reset worlds ``idx`` (all when None) in place to fresh layouts drawn from ``layout_seeds`` (one each)."""
+    idx = np.arange(state.n_worlds) if idx is None else np.asarray(idx, dtype=np.int64).reshape(-1)
+    seeds = np.asarray(layout_seeds, dtype=np.uint64).reshape(-1)
+    if seeds.size != idx.size:
+        raise ValueError(f"layout_seeds has {seeds.size} entries for {idx.size} worlds")
+    res, blocks = generate_layouts(config, seeds)
+    state.pos[idx] = start_positions(config)
+    state.vel[idx] = 0.0
+    state.held[idx] = -1
+    state.res_pos[idx] = res
+    state.res_status[idx] = 0
+    state.blocks[idx] = blocks
+    state.contact_aa[idx] = False
+    state.contact_ab[idx] = False
+    state.counters[idx] = 0
+    state.collected_at[idx] = -1
+
+
+class ForagingWorld:
+    """B worlds of one config with preallocated outputs. ``step`` mutates ``state`` in place.
+
+    ``parallel``: None picks the numba kernel by batch size; True/False forces the parallel/serial kernel.
+    """
+
+    def __init__(self, config: ForagingConfig, n_worlds: int = 1, parallel: bool | None = None):
+        if isinstance(n_worlds, bool) or not isinstance(n_worlds, (int, np.integer)) or n_worlds < 1:
+            raise ValueError(f"n_worlds={n_worlds!r} is not allowed: must be an integer >= 1")
+        self.config = config
+        self.n_worlds = int(n_worlds)
+        self.layout = ObservationLayout.from_config(config)
+        self.params = kernel_params(config)
+        self.state = WorldState.zeros(config, self.n_worlds)
+        use_parallel = self.n_worlds >= PARALLEL_MIN_WORLDS if parallel is None else bool(parallel)
+        self._step_kernel = K.step_parallel if use_parallel else K.step_serial
+        self._observe_kernel = K.observe_parallel if use_parallel else K.observe_serial
+        B, N = self.n_worlds, config.n_agents
+        self.obs = np.zeros((B, N, self.layout.dim), np.float32)
+        self.rewards = np.zeros((B, N), np.float32)
+        self._done = np.zeros((B, 2), np.bool_)
+        self._events = np.zeros((B, 2), np.int32)
+        self._dmin = np.zeros((B, N), np.float32)
+        self._no_discrete = np.zeros((1, 1), np.int64)
+        self._no_velocity = np.zeros((1, 1, 2), np.float32)
+        self.velocity_actions = config.action_mode == "velocity"
+
+    # --------------------------------------------------------------------------------------------------
+    def reset(self, layout_seeds, idx=None) -> np.ndarray:
+        """Reset worlds ``idx`` (all when None) from one layout seed each; returns the (B, N, D) obs buffer."""
+        reset_worlds(self.config, self.state, layout_seeds, idx)
+        self.observe()
+        return self.obs
+
+    def observe(self) -> np.ndarray:
+        """Recompute the observation of every world from the current state into the obs buffer."""
+        s = self.state
+        self._observe_kernel(self.params, self.layout.n_resources, self.layout.n_blocks, s.pos, s.vel, s.held,
+                             s.res_pos, s.blocks, self.obs, self._dmin)
+        return self.obs
+
+    def check_actions(self, actions) -> np.ndarray:
+        """Validate and convert a batch of actions: (B, N) ints in [0, 5) or (B, N, 2) finite floats (m/step)."""
+        B, N = self.n_worlds, self.config.n_agents
+        arr = np.asarray(actions)
+        if self.velocity_actions:
+            if arr.shape != (B, N, 2):
+                raise ActionError(f"action has shape {arr.shape}; velocity actions need shape {(B, N, 2)} "
+                                  "(worlds, agents, desired velocity in m/step)")
+            if not np.issubdtype(arr.dtype, np.number) or not np.all(np.isfinite(arr)):
+                raise ActionError("action contains non-finite or non-numeric values; velocity actions must be "
+                                  "finite numbers (m/step)")
+            return np.ascontiguousarray(arr, dtype=np.float32)
+        if arr.shape != (B, N):
+            raise ActionError(f"action has shape {arr.shape}; discrete actions need shape {(B, N)} "
+                              f"(worlds, agents) with values in 0..{N_ACTIONS - 1}")
+        if not np.issubdtype(arr.dtype, np.integer):
+            if np.issubdtype(arr.dtype, np.floating) and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr)):
+                arr = arr.astype(np.int64)
+            else:
+                raise ActionError(f"action has dtype {arr.dtype}; discrete actions must be integers in "
+                                  f"0..{N_ACTIONS - 1}")
+        if arr.size and (arr.min() < 0 or arr.max() >= N_ACTIONS):
+            bad = arr[(arr < 0) | (arr >= N_ACTIONS)].ravel()[0]
+            raise ActionError(f"action value {bad} is out of range; discrete actions must be in "
+                              f"0..{N_ACTIONS - 1} (no-op, +x, -x, +y, -y)")
+        return np.ascontiguousarray(arr, dtype=np.int64)
+
+    def step(self, actions) -> StepResult:
+        """Advance every world by one step in place. Finished worlds keep stepping until a view resets them."""
+        act = self.check_actions(actions)
+        s = self.state
+        act_d = self._no_discrete if self.velocity_actions else act
+        act_v = act if self.velocity_actions else self._no_velocity
+        self._step_kernel(self.params, self.layout.n_resources, self.layout.n_blocks, self.velocity_actions,
+                          act_d, act_v, s.pos, s.vel, s.held, s.res_pos, s.res_status, s.blocks, s.contact_aa,
+                          s.contact_ab, s.counters, s.collected_at, self.obs, self.rewards, self._done,
+                          self._events)
+        return StepResult(self.obs, self.rewards, self._done[:, 0], self._done[:, 1], self._events[:, 0],
+                          self._events[:, 1])
+
+
+def step(config: ForagingConfig, state: WorldState, actions) -> tuple[WorldState, StepResult]:
+    """Pure form of one step: returns a new state and fresh outputs; ``state`` is left unchanged."""
+    world = ForagingWorld(config, state.n_worlds, parallel=False)
+    world.state = state.copy()
+    result = world.step(actions)
+    return world.state, StepResult(*(np.copy(a) for a in dataclasses.astuple(result)))
+
+
+def world_info(state: WorldState, b: int, agent_rewards: np.ndarray, interval: int) -> dict:
+    """The info dict of world ``b``: per-agent rewards and the foraging metrics (DESIGN.md §3.7)."""
+    c = state.counters[b]
+    reached = state.collected_at[b]
+    return {
+        "agent_rewards": np.array(agent_rewards, dtype=np.float32),
+        "collected": int(c[1]),
+        "collected_at": {(k + 1) * interval: int(v) for k, v in enumerate(reached) if v >= 0},
+        "pickups": int(c[2]),
+        "agent_collisions": int(c[3]),
+        "block_collisions": int(c[4]),
+        "step": int(c[0]),
+    }

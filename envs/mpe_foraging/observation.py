@@ -1,0 +1,87 @@
+"""The observation layout: one object with named slices, used by the core, policies, controllers and tests.
+
+Agent i observes, in this order (metres, m/s, flags in {0, 1}):
+
+* ``own_pos`` (2): its position, which is its offset from the nest centre;
+* ``own_vel`` (2): its velocity in m/s;
+* ``own_holding`` (1): 1 while it carries a resource;
+* ``agents`` ((n_agents - 1) x 3): every other agent as (dx, dy, holding), nearest first (ties by index);
+* ``resources`` (n_observed_resources x 3): the nearest sensed resources on the ground as (dx, dy, present),
+  nearest first, zero-padded;
+* ``blocks`` (n_observed_blocks x 3): the nearest blocks whose edge lies within sensing, as (dx, dy, present)
+  of their centre, nearest first, zero-padded (all zeros in worlds without blocks).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import ForagingConfig
+
+ENTRY = 3  # (dx, dy, flag) for every listed entity
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    n_agents: int
+    n_resources: int
+    n_blocks: int
+
+    @classmethod
+    def from_config(cls, config: ForagingConfig) -> "ObservationLayout":
+        return cls(config.n_agents, config.n_observed_resources, config.n_observed_blocks)
+
+    # offsets ------------------------------------------------------------------------------------------
+    @property
+    def own_pos(self) -> slice:
+        return slice(0, 2)
+
+    @property
+    def own_vel(self) -> slice:
+        return slice(2, 4)
+
+    @property
+    def own_holding(self) -> int:
+        return 4
+
+    @property
+    def agents(self) -> slice:
+        return slice(5, 5 + ENTRY * (self.n_agents - 1))
+
+    @property
+    def resources(self) -> slice:
+        start = self.agents.stop
+        return slice(start, start + ENTRY * self.n_resources)
+
+    @property
+    def blocks(self) -> slice:
+        start = self.resources.stop
+        return slice(start, start + ENTRY * self.n_blocks)
+
+    @property
+    def dim(self) -> int:
+        return self.blocks.stop
+
+    # views --------------------------------------------------------------------------------------------
+    def other_agents(self, obs: np.ndarray) -> np.ndarray:
+        """(..., n_agents - 1, 3) view: dx, dy, holding of the other agents, nearest first."""
+        return obs[..., self.agents].reshape(*obs.shape[:-1], self.n_agents - 1, ENTRY)
+
+    def sensed_resources(self, obs: np.ndarray) -> np.ndarray:
+        """(..., n_observed_resources, 3) view: dx, dy, present of the nearest sensed resources."""
+        return obs[..., self.resources].reshape(*obs.shape[:-1], self.n_resources, ENTRY)
+
+    def sensed_blocks(self, obs: np.ndarray) -> np.ndarray:
+        """(..., n_observed_blocks, 3) view: dx, dy, present of the nearest sensed blocks."""
+        return obs[..., self.blocks].reshape(*obs.shape[:-1], self.n_blocks, ENTRY)
+
+    def names(self) -> list[str]:
+        """One name per observation entry, for tables and debugging."""
+        out = ["own_x", "own_y", "own_vx", "own_vy", "own_holding"]
+        for prefix, n in (("agent", self.n_agents - 1), ("resource", self.n_resources), ("block", self.n_blocks)):
+            flag = "holding" if prefix == "agent" else "present"
+            for k in range(n):
+                out += [f"{prefix}{k}_dx", f"{prefix}{k}_dy", f"{prefix}{k}_{flag}"]
+        return out
