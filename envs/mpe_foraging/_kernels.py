@@ -231,8 +231,9 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                     a = act_d[w, i]
                     force[i, 0] = _DIRS[a, 0] * accel / inv_m
                     force[i, 1] = _DIRS[a, 1] * accel / inv_m
+            dmin_aa = ra + ra
+            dmin_ab = ra + rb
             if cf > _Z:
-                dmin_aa = ra + ra
                 for i in range(N):
                     for j in range(i + 1, N):
                         dx = P[i, 0] - P[j, 0]
@@ -245,7 +246,6 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                             force[i, 1] += f * dy
                             force[j, 0] -= f * dx
                             force[j, 1] -= f * dy
-                dmin_ab = ra + rb
                 for i in range(N):
                     for b in range(K):
                         dx = P[i, 0] - BL[b, 0]
@@ -266,6 +266,26 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                     vy = vy * (vmax / sp)
                 x = P[i, 0] + vx * dt
                 y = P[i, 1] + vy * dt
+                # blocks are solid: project the centre out of any block it entered, stop the inward velocity
+                for _ in range(2):
+                    for b in range(K):
+                        dx = x - BL[b, 0]
+                        dy = y - BL[b, 1]
+                        d2 = dx * dx + dy * dy
+                        if d2 < dmin_ab * dmin_ab:
+                            dist = np.sqrt(d2)
+                            if dist > _TINY:
+                                nx = dx / dist
+                                ny = dy / dist
+                            else:
+                                nx = _ONE
+                                ny = _Z
+                            x = BL[b, 0] + nx * dmin_ab
+                            y = BL[b, 1] + ny * dmin_ab
+                            vn = vx * nx + vy * ny
+                            if vn < _Z:
+                                vx = vx - vn * nx
+                                vy = vy - vn * ny
                 if x > wall:
                     x = wall
                     vx = min(vx, _Z)
@@ -318,7 +338,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
             n_ab = 0
             for i in range(N):
                 overl[i] = _Z
-            two_ra2 = (ra + ra) * (ra + ra)
+            two_ra2 = (dmin_aa + margin) * (dmin_aa + margin)
             for i in range(N):
                 for j in range(i + 1, N):
                     dx = P[i, 0] - P[j, 0]
@@ -330,7 +350,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                         if not contact_aa[w, i, j]:
                             n_aa += 1
                     contact_aa[w, i, j] = touching
-            rab2 = (ra + rb) * (ra + rb)
+            rab2 = (dmin_ab + margin) * (dmin_ab + margin)
             for i in range(N):
                 for b in range(K):
                     dx = P[i, 0] - BL[b, 0]

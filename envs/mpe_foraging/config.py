@@ -136,8 +136,6 @@ class ForagingConfig:
             if self.block_region_half_m < self.block_keepout_m:
                 _fail("block_region_half_m", self.block_region_half_m,
                       f"must exceed {self.block_keepout_m:.3f} m, the blocks' keep-out round the start ring")
-        if self.metrics_interval > self.max_steps:
-            _fail("metrics_interval", self.metrics_interval, f"must be <= max_steps ({self.max_steps})")
 
     # --- derived quantities (one place each) ----------------------------------------------------------
     @property

@@ -1,0 +1,190 @@
+"""A plain-numpy re-implementation of one step of the world, written from core.py's documented rules and
+independent of the numba kernels. Slow (a Python loop over worlds); used to pin the kernels in lockstep."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mpe_foraging.config import ForagingConfig
+from mpe_foraging.core import WorldState
+
+DIRS = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.float64)
+SENTINEL = 1.0e4
+
+
+def softplus_k(x, k):
+    return k * np.logaddexp(0.0, x / k)
+
+
+def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks):
+    """(N, D) observation and (N,) distance to the nearest ground resource (nan when none) of one world."""
+    N = cfg.n_agents
+    rows = []
+    ground = res_pos[:, 0] < SENTINEL / 2
+    if cfg.share_detections:
+        d_all = np.linalg.norm(res_pos[None, :, :] - pos[:, None, :], axis=-1)
+        sensed_by_any = (d_all < cfg.sensing_radius_m).any(axis=0) & ground
+    nearest = np.full(N, np.nan)
+    for i in range(N):
+        own = [pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1], float(held[i] >= 0)]
+        others = [j for j in range(N) if j != i]
+        d_o = [np.sum((pos[j] - pos[i]) ** 2) for j in others]
+        order = sorted(range(len(others)), key=lambda k: (d_o[k], others[k]))
+        agents = []
+        for k in order:
+            j = others[k]
+            agents += [pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], float(held[j] >= 0)]
+        rel = res_pos - pos[i]
+        d2 = np.sum(rel ** 2, axis=1)
+        if ground.any():
+            nearest[i] = np.sqrt(d2[ground].min())
+        visible = sensed_by_any if cfg.share_detections else (d2 < cfg.sensing_radius_m ** 2) & ground
+        idx = np.flatnonzero(visible)
+        idx = idx[np.lexsort((idx, d2[idx]))][: cfg.n_observed_resources]
+        resources = np.zeros((cfg.n_observed_resources, 3))
+        resources[: idx.size, :2] = rel[idx]
+        resources[: idx.size, 2] = 1.0
+        blk = np.zeros((cfg.n_observed_blocks, 3))
+        if blocks.shape[0] and cfg.n_observed_blocks:
+            relb = blocks - pos[i]
+            db = np.sum(relb ** 2, axis=1)
+            bidx = np.flatnonzero(db <= (cfg.sensing_radius_m + cfg.block_radius_m) ** 2)
+            bidx = bidx[np.lexsort((bidx, db[bidx]))][: cfg.n_observed_blocks]
+            blk[: bidx.size, :2] = relb[bidx]
+            blk[: bidx.size, 2] = 1.0
+        rows.append(np.concatenate([own, agents, resources.ravel(), blk.ravel()]))
+    return np.array(rows), nearest
+
+
+def reference_step(cfg: ForagingConfig, state: WorldState, actions):
+    """Step a copy of ``state``; returns (new_state, obs, rewards, terminated, truncated, pickups, deposits)."""
+    s = state.copy()
+    B, N = s.pos.shape[:2]
+    M, Kb = cfg.n_resources, cfg.n_blocks
+    dt, keep, vmax = cfg.dt_s, 1.0 - cfg.damping, cfg.max_speed_m_s
+    obs_all, rew_all = [], []
+    term_all, trunc_all, picks_all, deps_all = [], [], [], []
+    for b in range(B):
+        pos = s.pos[b].astype(np.float64)
+        vel = s.vel[b].astype(np.float64)
+        blocks = s.blocks[b].astype(np.float64)
+        # forces
+        if cfg.action_mode == "velocity":
+            v_des = np.asarray(actions[b], dtype=np.float64) / dt
+            sp = np.linalg.norm(v_des, axis=1, keepdims=True)
+            v_des = np.where(sp > vmax, v_des * vmax / np.maximum(sp, 1e-12), v_des)
+            acc = (v_des - keep * vel) / dt
+            an = np.linalg.norm(acc, axis=1, keepdims=True)
+            acc = np.where(an > cfg.accel_m_s2, acc * cfg.accel_m_s2 / np.maximum(an, 1e-12), acc)
+            force = acc * cfg.agent_mass_kg
+        else:
+            force = DIRS[np.asarray(actions[b])] * cfg.accel_m_s2 * cfg.agent_mass_kg
+        k = cfg.contact_margin_m
+        for i in range(N):
+            for j in range(i + 1, N):
+                d = pos[i] - pos[j]
+                dist = np.linalg.norm(d)
+                f = cfg.contact_force * softplus_k(-(dist - 2 * cfg.agent_radius_m), k) * d / max(dist, 1e-12)
+                force[i] += f
+                force[j] -= f
+            for q in range(Kb):
+                d = pos[i] - blocks[q]
+                dist = np.linalg.norm(d)
+                force[i] += cfg.contact_force * softplus_k(-(dist - cfg.agent_radius_m - cfg.block_radius_m), k) \
+                    * d / max(dist, 1e-12)
+        # integrate
+        vel = keep * vel + force / cfg.agent_mass_kg * dt
+        sp = np.linalg.norm(vel, axis=1, keepdims=True)
+        vel = np.where(sp > vmax, vel * vmax / np.maximum(sp, 1e-12), vel)
+        old = pos.copy()
+        pos = pos + vel * dt
+        r_ab = cfg.agent_radius_m + cfg.block_radius_m
+        for i in range(N):
+            for _ in range(2):
+                for q in range(Kb):
+                    d = pos[i] - blocks[q]
+                    dist = np.linalg.norm(d)
+                    if dist < r_ab:
+                        n = d / dist if dist > 1e-12 else np.array([1.0, 0.0])
+                        pos[i] = blocks[q] + n * r_ab
+                        vn = vel[i] @ n
+                        if vn < 0:
+                            vel[i] = vel[i] - vn * n
+        lim = cfg.wall_limit_m
+        for ax in range(2):
+            hi, lo = pos[:, ax] > lim, pos[:, ax] < -lim
+            pos[hi, ax], pos[lo, ax] = lim, -lim
+            vel[hi, ax] = np.minimum(vel[hi, ax], 0)
+            vel[lo, ax] = np.maximum(vel[lo, ax], 0)
+        # deposit then pick-up, on the holding state at the start of the step
+        held0 = s.held[b].copy()
+        res = s.res_pos[b].astype(np.float64)
+        n_dep = n_pick = 0
+        for i in range(N):
+            if held0[i] >= 0 and np.linalg.norm(pos[i]) < cfg.deposit_radius_m:
+                s.res_status[b, held0[i]] = 2
+                s.held[b, i] = -1
+                n_dep += 1
+        for i in range(N):
+            if held0[i] >= 0:
+                continue
+            seg = pos[i] - old[i]
+            L2 = seg @ seg
+            q = res - old[i]
+            t = np.clip((q @ seg) / L2, 0, 1) if L2 > 1e-12 else np.zeros(M)
+            close = np.sum((q - t[:, None] * seg) ** 2, axis=1) < cfg.pickup_radius_m ** 2
+            close &= s.res_status[b] == 0
+            hits = np.flatnonzero(close)
+            if hits.size:
+                m = hits[0]
+                s.held[b, i] = m
+                s.res_status[b, m] = 1
+                res[m] = SENTINEL
+                n_pick += 1
+        # contacts and collision events
+        overl = np.zeros(N)
+        n_aa = n_ab = 0
+        for i in range(N):
+            for j in range(i + 1, N):
+                touching = np.sum((pos[i] - pos[j]) ** 2) < (2 * cfg.agent_radius_m + cfg.contact_margin_m) ** 2
+                overl[i] += touching
+                overl[j] += touching
+                n_aa += touching and not s.contact_aa[b, i, j]
+                s.contact_aa[b, i, j] = touching
+            for q in range(Kb):
+                touching = np.sum((pos[i] - blocks[q]) ** 2) < (r_ab + cfg.contact_margin_m) ** 2
+                overl[i] += touching
+                n_ab += touching and not s.contact_ab[b, i, q]
+                s.contact_ab[b, i, q] = touching
+        obs, nearest = observe(cfg, pos, vel, s.held[b], res, blocks)
+        holding = s.held[b] >= 0
+        H = holding.sum() if cfg.hold_reward == "holding" else n_pick
+        dist = np.where(holding, np.linalg.norm(pos, axis=1), np.nan_to_num(nearest, nan=0.0))
+        rew = cfg.r_coll * overl + cfg.r_dis * dist + cfg.r_hold * H + cfg.r_dep * n_dep
+        s.pos[b], s.vel[b], s.res_pos[b] = pos, vel, res
+        c = s.counters[b]
+        c[0] += 1
+        c[1] += n_dep
+        c[2] += n_pick
+        c[3] += n_aa
+        c[4] += n_ab
+        iv = cfg.metrics_interval
+        if c[0] % iv == 0 and c[0] // iv - 1 < cfg.n_checkpoints:
+            s.collected_at[b, c[0] // iv - 1] = c[1]
+        term = c[1] >= M
+        if term:
+            s.collected_at[b, c[0] // iv:] = c[1]
+        obs_all.append(obs)
+        rew_all.append(rew)
+        term_all.append(term)
+        trunc_all.append(c[0] >= cfg.max_steps and not term)
+        picks_all.append(n_pick)
+        deps_all.append(n_dep)
+    return (s, np.array(obs_all), np.array(rew_all), np.array(term_all), np.array(trunc_all),
+            np.array(picks_all), np.array(deps_all))
+
+
+def reference_observe(cfg: ForagingConfig, state: WorldState) -> np.ndarray:
+    return np.array([observe(cfg, state.pos[b].astype(np.float64), state.vel[b].astype(np.float64), state.held[b],
+                             state.res_pos[b].astype(np.float64), state.blocks[b].astype(np.float64))[0]
+                     for b in range(state.n_worlds)])

@@ -1,0 +1,302 @@
+import numpy as np
+import pytest
+
+from mpe_foraging import ActionError, ForagingWorld, make_config
+from mpe_foraging.core import step as pure_step
+from mpe_foraging.observation import ObservationLayout
+
+from .helpers import scene
+from .reference import reference_observe, reference_step
+
+NOOP, PX, MX, PY, MY = range(5)
+
+
+def run(world, action, n=1):
+    for _ in range(n):
+        res = world.step(np.full((1, world.config.n_agents), action) if np.ndim(action) == 0 else action)
+    return res
+
+
+# ---------------------------------------------------------------------------------------------- physics
+def test_speed_cap_per_step_and_acceleration():
+    w = scene([[-4.0, 2.0]])
+    x0 = w.state.pos[0, 0].copy()
+    res = run(w, PX)
+    # one step from rest: v = 11.25 * 0.1 = 1.125 m/s, dx = 0.1125 m
+    assert w.state.vel[0, 0, 0] == pytest.approx(1.125, rel=1e-5)
+    assert w.state.pos[0, 0, 0] - x0[0] == pytest.approx(0.1125, rel=1e-5)
+    prev = w.state.pos[0, 0].copy()
+    for _ in range(20):
+        run(w, PX)
+        moved = np.linalg.norm(w.state.pos[0, 0] - prev)
+        assert moved <= 0.2 + 1e-6
+        prev = w.state.pos[0, 0].copy()
+    assert moved == pytest.approx(0.2, rel=1e-5), "the cap is reached within a few steps"
+    assert res.obs.shape == (1, 1, w.layout.dim)
+
+
+def test_scripted_speed_cap():
+    w = scene([[0.0, 2.0]], action_mode="velocity")
+    prev = w.state.pos[0, 0].copy()
+    for _ in range(10):
+        w.step(np.array([[[5.0, 0.0]]]))  # asks for far more than the cap
+        moved = np.linalg.norm(w.state.pos[0, 0] - prev)
+        assert moved <= 0.17 + 1e-6
+        prev = w.state.pos[0, 0].copy()
+    assert moved == pytest.approx(0.17, rel=1e-4)
+
+
+def test_walls_hold():
+    w = scene([[4.8, 0.0]])
+    for _ in range(30):
+        run(w, PX)
+        assert w.state.pos[0, 0, 0] <= w.config.wall_limit_m + 1e-6
+    assert w.state.pos[0, 0, 0] == pytest.approx(w.config.wall_limit_m)
+    assert w.state.vel[0, 0, 0] == 0.0
+
+
+def test_contacts_separate_agents():
+    w = scene([[2.0, 2.0], [2.05, 2.0]])  # overlapping by 0.12 m
+    run(w, NOOP, 15)
+    d = np.linalg.norm(w.state.pos[0, 0] - w.state.pos[0, 1])
+    assert d >= 2 * w.config.agent_radius_m - 0.01
+    assert w.state.pos[0, 0, 0] < 2.0 < 2.05 < w.state.pos[0, 1, 0], "pushed apart along the line of centres"
+
+
+def test_blocks_are_solid():
+    w = scene([[1.0, 3.0]], blocks=[[2.0, 3.0]])
+    run(w, PX, 40)
+    gap = np.linalg.norm(w.state.pos[0, 0] - w.state.blocks[0, 0]) - w.config.agent_radius_m - w.config.block_radius_m
+    assert gap >= -1e-5, "an agent driving into a block stays outside it"
+    assert np.allclose(w.state.blocks[0, 0], [2.0, 3.0]), "blocks don't move"
+
+
+# ------------------------------------------------------------------------------------ pick-up / deposit
+def test_swept_pickup_between_two_positions():
+    w = scene([[1.0, 3.0]], resources=[[1.31, 3.0]], vel=[[2.0, 0.0]])  # moves 0.2 m/step along +x
+    run(w, PX)
+    assert w.state.held[0, 0] == -1
+    # second step moves from 1.2 to 1.4: the resource at 1.31 lies between the two positions, > 0.1 from both
+    res = run(w, PX)
+    assert w.state.held[0, 0] == 0 and res.pickups[0] == 1
+    assert w.state.res_status[0, 0] == 1
+
+
+def test_no_pickup_when_passing_beyond_reach():
+    w = scene([[1.0, 3.0]], resources=[[1.3, 3.101]], vel=[[2.0, 0.0]])
+    run(w, PX, 2)
+    assert w.state.held[0, 0] == -1
+
+
+def test_one_resource_per_agent_and_one_agent_per_resource():
+    # two agents sweep over the same two resources: agent 0 (lower index) takes the lower index
+    w = scene([[1.0, 3.0], [1.0, 3.02]], resources=[[1.05, 3.01], [1.06, 3.01], [1.07, 3.01]], contact_force=0.0)
+    res = run(w, PX)
+    assert list(w.state.held[0]) == [0, 1] and res.pickups[0] == 2
+    run(w, PX)
+    assert list(w.state.held[0]) == [0, 1], "a holding agent never picks up a second resource"
+    assert w.state.res_status[0].tolist() == [1, 1, 0]
+
+
+def test_deposit_counts_and_frees_the_agent():
+    w = scene([[0.7, 0.0]], resources=[[3.0, 3.0]], held=[1], vel=[[-2.0, 0.0]])
+    res = run(w, MX)
+    assert res.deposits[0] == 1 and w.state.held[0, 0] == -1
+    assert w.state.res_status[0, 1] == 2 and w.state.counter("collected")[0] == 1
+    assert res.pickups[0] == 0
+
+
+def test_no_deposit_and_pickup_in_one_step():
+    w = scene([[0.65, 0.0]], resources=[[0.55, 0.0]], held=[1], vel=[[-2.0, 0.0]])
+    res = run(w, MX)
+    assert res.deposits[0] == 1 and res.pickups[0] == 0 and w.state.held[0, 0] == -1
+
+
+# -------------------------------------------------------------------------------------------- reward
+def test_reward_hand_computed_empty_and_holding():
+    # agent 0 empty, nearest resource 0.5 m away; agent 1 holding at 3 m from the nest; no contacts
+    w = scene([[2.0, 0.0], [0.0, -3.0]], resources=[[2.5, 0.0]], held=[-1, 1], contact_force=0.0)
+    res = run(w, NOOP)
+    assert res.rewards[0, 0] == pytest.approx(-0.5 * 0.5, abs=1e-5)
+    assert res.rewards[0, 1] == pytest.approx(-0.5 * 3.0, abs=1e-5)
+
+
+def test_reward_pickup_event_is_shared():
+    w = scene([[2.0, 0.0], [0.0, -3.0]], resources=[[2.05, 0.0], [4.0, 4.0]], contact_force=0.0)
+    res = run(w, NOOP)
+    assert res.pickups[0] == 1
+    d1 = np.linalg.norm(np.array([4.0, 4.0]) - np.array([0.0, -3.0]))
+    assert res.rewards[0, 0] == pytest.approx(-0.5 * 2.0 + 5.0, abs=1e-4)  # now holding: distance to the nest
+    assert res.rewards[0, 1] == pytest.approx(-0.5 * d1 + 5.0, abs=1e-4)
+    # literal eq. 6 reading: +5 per agent holding, on every step
+    w = scene([[2.0, 0.0]], resources=[[2.05, 0.0], [4.0, 4.0]], hold_reward="holding")
+    run(w, NOOP)
+    res = run(w, NOOP)
+    assert res.rewards[0, 0] == pytest.approx(-0.5 * 2.0 + 5.0, abs=1e-4)
+
+
+def test_reward_deposit_and_collision():
+    w = scene([[0.55, 0.0], [2.0, 2.0], [2.1, 2.0]], resources=[[4.0, 4.0]], held=[1, -1, -1], contact_force=0.0)
+    res = run(w, NOOP)
+    d = np.linalg.norm(np.array([4.0, 4.0]) - w.state.pos[0], axis=1)
+    assert res.deposits[0] == 1
+    assert res.rewards[0, 0] == pytest.approx(-0.5 * d[0] + 5.0, abs=1e-4)
+    assert res.rewards[0, 1] == pytest.approx(-3.0 - 0.5 * d[1] + 5.0, abs=1e-4)
+    assert res.rewards[0, 2] == pytest.approx(-3.0 - 0.5 * d[2] + 5.0, abs=1e-4)
+
+
+def test_no_resource_left_means_no_distance_term():
+    w = scene([[2.0, 0.0]], resources=[], contact_force=0.0)
+    assert run(w, NOOP).rewards[0, 0] == 0.0
+
+
+# ------------------------------------------------------------------------------------------ collisions
+def test_long_contact_is_one_collision():
+    w = scene([[2.0, 2.0], [2.1, 2.0]], contact_force=0.0)
+    run(w, NOOP, 10)
+    assert w.state.counter("agent_collisions")[0] == 1
+    w.state.pos[0, 1] = [3.0, 2.0]
+    run(w, NOOP)
+    w.state.pos[0, 1] = [2.1, 2.0]
+    run(w, NOOP, 3)
+    assert w.state.counter("agent_collisions")[0] == 2, "a new contact after separating counts again"
+
+
+def test_block_contact_is_one_collision():
+    w = scene([[1.65, 3.0]], blocks=[[2.0, 3.0]], contact_force=0.0)
+    run(w, NOOP, 5)
+    assert w.state.counter("block_collisions")[0] == 1 and w.state.counter("agent_collisions")[0] == 0
+
+
+# ------------------------------------------------------------------------------------- observation
+def test_observation_layout_and_sorting():
+    w = scene([[1.0, 1.0], [3.0, 1.0], [1.5, 1.0]], resources=[[1.3, 1.0], [1.0, 1.2], [4.0, 4.0]], held=[-1, 3, -1])
+    obs = w.obs[0, 0]
+    L = w.layout
+    assert np.allclose(obs[L.own_pos], [1.0, 1.0]) and obs[L.own_holding] == 0
+    others = L.other_agents(obs)
+    assert np.allclose(others[:, :2], [[0.5, 0.0], [2.0, 0.0]]) and list(others[:, 2]) == [0, 1]
+    sensed = L.sensed_resources(obs)
+    assert np.allclose(sensed[:2], [[0.0, 0.2, 1.0], [0.3, 0.0, 1.0]], atol=1e-6)
+    assert np.all(sensed[2:] == 0), "far resources are not sensed; the rest is zero padding"
+    assert np.all(L.sensed_blocks(obs) == 0)
+    assert len(L.names()) == L.dim == 5 + 3 * 2 + 3 * 7 + 3 * 3
+
+
+def test_same_dim_for_every_layout():
+    dims = {ObservationLayout.from_config(make_config(layout=lay, n_blocks=nb)).dim
+            for lay in ("random", "semi_clustered", "clustered") for nb in (0, 12)}
+    assert dims == {50}
+
+
+# ----------------------------------------------------------------------------------------- actions
+@pytest.mark.parametrize("bad,match", [
+    (np.zeros((1, 5), int), r"shape \(1, 5\).*\(1, 6\)"),
+    (np.full((1, 6), 5), "action value 5 is out of range"),
+    (np.full((1, 6), -1), "action value -1 is out of range"),
+    (np.full((1, 6), 1.5), "dtype float64.*integers"),
+    (np.array([["a"] * 6]), "dtype"),
+])
+def test_bad_discrete_actions(bad, match):
+    w = ForagingWorld(make_config(), 1)
+    w.reset([0])
+    with pytest.raises(ActionError, match=match):
+        w.step(bad)
+
+
+@pytest.mark.parametrize("bad,match", [
+    (np.zeros((1, 6)), r"shape \(1, 6\).*\(1, 6, 2\)"),
+    (np.full((1, 6, 2), np.nan), "non-finite"),
+])
+def test_bad_velocity_actions(bad, match):
+    w = ForagingWorld(make_config(action_mode="velocity"), 1)
+    w.reset([0])
+    with pytest.raises(ActionError, match=match):
+        w.step(bad)
+
+
+def test_integral_floats_are_accepted():
+    w = ForagingWorld(make_config(), 1)
+    w.reset([0])
+    w.step(np.ones((1, 6), dtype=np.float32))
+
+
+# ------------------------------------------------------------------------- pinned to the numpy reference
+def _canonical(cfg, obs):
+    """Sort the listed agents / resources / blocks by (distance rounded to 1e-4, dx, dy): exact distance ties
+    (the start ring is symmetric) may be broken differently by float32 and float64 arithmetic."""
+    L = ObservationLayout.from_config(cfg)
+    out = np.array(obs, dtype=np.float64, copy=True)
+    for sl, n in ((L.agents, cfg.n_agents - 1), (L.resources, L.n_resources), (L.blocks, L.n_blocks)):
+        ent = out[..., sl].reshape(*out.shape[:-1], n, 3)
+        flat = ent.reshape(-1, n, 3)
+        for row in flat:
+            key = np.lexsort((row[:, 1], row[:, 0], np.round(np.hypot(row[:, 0], row[:, 1]), 4), row[:, 2] == 0))
+            row[:] = row[key] if sl != L.agents else row[np.lexsort((row[:, 1], row[:, 0],
+                                                                      np.round(np.hypot(row[:, 0], row[:, 1]), 4)))]
+        out[..., sl] = flat.reshape(*out.shape[:-1], 3 * n)
+    return out
+
+
+def _compare(cfg, worlds=16, steps=120, seed=0):
+    rng = np.random.default_rng(seed)
+    for parallel in (False, True):
+        w = ForagingWorld(cfg, worlds, parallel=parallel)
+        w.reset(np.arange(worlds) + 100)
+        np.testing.assert_allclose(_canonical(cfg, w.obs), _canonical(cfg, reference_observe(cfg, w.state)), atol=2e-5)
+        picks = deps = 0
+        for t in range(steps):
+            if cfg.action_mode == "velocity":
+                act = rng.uniform(-0.25, 0.25, (worlds, cfg.n_agents, 2)).astype(np.float32)
+            else:
+                act = rng.integers(0, 5, (worlds, cfg.n_agents))
+            before = w.state.copy()
+            ref = reference_step(cfg, before, act)
+            res = w.step(act)
+            s_ref = ref[0]
+            np.testing.assert_array_equal(w.state.held, s_ref.held)
+            np.testing.assert_array_equal(w.state.res_status, s_ref.res_status)
+            np.testing.assert_array_equal(w.state.counters, s_ref.counters)
+            np.testing.assert_array_equal(w.state.collected_at, s_ref.collected_at)
+            np.testing.assert_array_equal(w.state.contact_aa, s_ref.contact_aa)
+            np.testing.assert_array_equal(w.state.contact_ab, s_ref.contact_ab)
+            np.testing.assert_allclose(w.state.pos, s_ref.pos, atol=2e-5)
+            np.testing.assert_allclose(w.state.vel, s_ref.vel, atol=2e-4)
+            np.testing.assert_allclose(_canonical(cfg, res.obs), _canonical(cfg, ref[1]), atol=5e-5)
+            np.testing.assert_allclose(res.rewards, ref[2], atol=2e-4)
+            np.testing.assert_array_equal(res.terminated, ref[3])
+            np.testing.assert_array_equal(res.truncated, ref[4])
+            picks += res.pickups.sum()
+            deps += res.deposits.sum()
+            # lockstep: continue both from the reference state, so stiff contacts cannot amplify rounding
+            w.state = s_ref
+    return picks, deps
+
+
+def test_kernel_matches_reference_semi_clustered():
+    picks, _ = _compare(make_config(layout="semi_clustered", max_steps=60, metrics_interval=20))
+    assert picks > 0
+
+
+def test_kernel_matches_reference_dense_with_blocks_and_sharing():
+    # a small crowded world: many pick-ups, deposits, contacts and sensed blocks
+    cfg = make_config(layout="clustered", n_resources=64, n_blocks=6, arena_half_size_m=2.2, nest_radius_m=0.3,
+                      block_region_half_m=1.6, share_detections=True, max_steps=40, metrics_interval=10)
+    picks, deps = _compare(cfg, worlds=8, steps=80)
+    assert picks > 10 and deps > 0
+
+
+def test_kernel_matches_reference_velocity_and_holding_reward():
+    cfg = make_config(layout="random", action_mode="velocity", hold_reward="holding", arena_half_size_m=2.0,
+                      nest_radius_m=0.3, n_resources=40)
+    picks, deps = _compare(cfg, worlds=8, steps=80)
+    assert picks > 0
+
+
+def test_pure_step_leaves_state_unchanged():
+    w = ForagingWorld(make_config(), 2)
+    w.reset([1, 2])
+    before = w.state.copy()
+    new, res = pure_step(w.config, w.state, np.ones((2, 6), int))
+    np.testing.assert_array_equal(w.state.pos, before.pos)
+    assert not np.allclose(new.pos, before.pos) and res.obs.shape == (2, 6, 50)
