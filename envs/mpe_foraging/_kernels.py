@@ -23,6 +23,7 @@ _Z = np.float32(0.0)
 _ONE = np.float32(1.0)
 _HALF = np.float32(0.5)
 _TINY = np.float32(1e-12)
+_SKIN = np.float32(1e-5)  # contacts end this far outside the block surface, clear of rounding
 _CUTOFF = np.float32(20.0)  # softplus tail beyond 20 margins is < 2e-9 of the force scale: skipped
 CHUNK = 16  # worlds per parallel task
 
@@ -37,6 +38,59 @@ def _softplus_k(x, k):
     if z > _CUTOFF:
         return x
     return k * np.float32(np.log1p(np.exp(z)))
+
+
+@njit(inline="always", fastmath=True)
+def _move_past_blocks(x0, y0, dx, dy, vx, vy, blocks, reach):
+    """Move (x0, y0) by (dx, dy) without entering any disc of radius ``reach`` round a block centre: stop at
+    the first contact and slide the rest of the way along the tangent there (at most 3 contacts per step,
+    then stop). The path is never longer than the requested move; the inward velocity is removed."""
+    for it in range(3):
+        t_hit = _ONE
+        hit = -1
+        for b in range(blocks.shape[0]):
+            fx = x0 - blocks[b, 0]
+            fy = y0 - blocks[b, 1]
+            c = fx * fx + fy * fy - reach * reach
+            bb = fx * dx + fy * dy
+            if c < _Z:
+                t_hit = _Z
+                hit = b
+                break
+            if bb < _Z:
+                a = dx * dx + dy * dy
+                disc = bb * bb - a * c
+                if disc >= _Z and a > _TINY:
+                    t = (-bb - np.sqrt(disc)) / a
+                    if t < t_hit:
+                        t_hit = max(t, _Z)
+                        hit = b
+        if hit < 0:
+            return x0 + dx, y0 + dy, vx, vy
+        hx = x0 + t_hit * dx - blocks[hit, 0]
+        hy = y0 + t_hit * dy - blocks[hit, 1]
+        hn = np.sqrt(hx * hx + hy * hy)
+        if hn > _TINY:
+            nx = hx / hn
+            ny = hy / hn
+        else:
+            nx = _ONE
+            ny = _Z
+        x0 = blocks[hit, 0] + nx * (reach + _SKIN)
+        y0 = blocks[hit, 1] + ny * (reach + _SKIN)
+        rx = (_ONE - t_hit) * dx
+        ry = (_ONE - t_hit) * dy
+        rn = rx * nx + ry * ny
+        if rn < _Z:
+            rx -= rn * nx
+            ry -= rn * ny
+        vn = vx * nx + vy * ny
+        if vn < _Z:
+            vx -= vn * nx
+            vy -= vn * ny
+        dx = rx if it < 2 else _Z
+        dy = ry if it < 2 else _Z
+    return x0, y0, vx, vy
 
 
 @njit(inline="always", fastmath=True)
@@ -266,26 +320,10 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                     vy = vy * (vmax / sp)
                 x = P[i, 0] + vx * dt
                 y = P[i, 1] + vy * dt
-                # blocks are solid: project the centre out of any block it entered, stop the inward velocity
-                for _ in range(2):
-                    for b in range(K):
-                        dx = x - BL[b, 0]
-                        dy = y - BL[b, 1]
-                        d2 = dx * dx + dy * dy
-                        if d2 < dmin_ab * dmin_ab:
-                            dist = np.sqrt(d2)
-                            if dist > _TINY:
-                                nx = dx / dist
-                                ny = dy / dist
-                            else:
-                                nx = _ONE
-                                ny = _Z
-                            x = BL[b, 0] + nx * dmin_ab
-                            y = BL[b, 1] + ny * dmin_ab
-                            vn = vx * nx + vy * ny
-                            if vn < _Z:
-                                vx = vx - vn * nx
-                                vy = vy - vn * ny
+                # blocks are solid: move until the first block is hit, then slide along its tangent
+                if K > 0:
+                    x, y, vx, vy = _move_past_blocks(P[i, 0], P[i, 1], x - P[i, 0], y - P[i, 1], vx, vy, BL,
+                                                     dmin_ab)
                 if x > wall:
                     x = wall
                     vx = min(vx, _Z)

@@ -16,6 +16,35 @@ def softplus_k(x, k):
     return k * np.logaddexp(0.0, x / k)
 
 
+def move_past_blocks(x, d, v, blocks, reach, skin=1e-5):
+    """Straight move until the first block contact, then slide along the tangent (up to 3 contacts)."""
+    x, d, v = x.copy(), d.copy(), v.copy()
+    for it in range(3):
+        best_t, best_b = 1.0, -1
+        for b, c in enumerate(blocks):
+            f = x - c
+            cc = f @ f - reach ** 2
+            if cc < 0:
+                best_t, best_b = 0.0, b
+                break
+            bb = f @ d
+            a = d @ d
+            if bb < 0 and a > 1e-12 and bb * bb - a * cc >= 0:
+                t = (-bb - np.sqrt(bb * bb - a * cc)) / a
+                if t < best_t:
+                    best_t, best_b = max(t, 0.0), b
+        if best_b < 0:
+            return x + d, v
+        h = x + best_t * d - blocks[best_b]
+        n = h / np.linalg.norm(h) if np.linalg.norm(h) > 1e-12 else np.array([1.0, 0.0])
+        x = blocks[best_b] + n * (reach + skin)
+        rest = (1 - best_t) * d
+        rest = rest - min(rest @ n, 0.0) * n
+        v = v - min(v @ n, 0.0) * n
+        d = rest if it < 2 else np.zeros(2)
+    return x, v
+
+
 def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks):
     """(N, D) observation and (N,) distance to the nearest ground resource (nan when none) of one world."""
     N = cfg.n_agents
@@ -100,16 +129,7 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
         pos = pos + vel * dt
         r_ab = cfg.agent_radius_m + cfg.block_radius_m
         for i in range(N):
-            for _ in range(2):
-                for q in range(Kb):
-                    d = pos[i] - blocks[q]
-                    dist = np.linalg.norm(d)
-                    if dist < r_ab:
-                        n = d / dist if dist > 1e-12 else np.array([1.0, 0.0])
-                        pos[i] = blocks[q] + n * r_ab
-                        vn = vel[i] @ n
-                        if vn < 0:
-                            vel[i] = vel[i] - vn * n
+            pos[i], vel[i] = move_past_blocks(old[i], pos[i] - old[i], vel[i], blocks, r_ab)
         lim = cfg.wall_limit_m
         for ax in range(2):
             hi, lo = pos[:, ax] > lim, pos[:, ax] < -lim
