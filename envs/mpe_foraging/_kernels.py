@@ -8,7 +8,9 @@ core.py; tests/mpe_foraging/reference.py re-implements them in plain numpy and p
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from llvmlite import ir
+from numba import njit, prange, types
+from numba.extending import intrinsic
 
 # indices into the float32 parameter vector built by core.kernel_params()
 P_DT, P_DAMP, P_INV_MASS, P_ACCEL, P_VMAX, P_CF, P_MARGIN = 0, 1, 2, 3, 4, 5, 6
@@ -18,7 +20,9 @@ P_MAX_STEPS, P_INTERVAL = 19, 20
 N_PARAMS = 21
 
 SENTINEL = np.float32(1.0e4)  # ground position of a resource that is carried or collected
-_FAR = np.float32(1.0e7)  # squared distances beyond this mean "no resource on the ground"
+_HALF_SENTINEL = np.float32(0.5e4)
+_FAR = np.float32(1.0e7)
+_BIG = np.float32(1.0e8)  # squared distances beyond this mean "no resource on the ground"
 _Z = np.float32(0.0)
 _ONE = np.float32(1.0)
 _HALF = np.float32(0.5)
@@ -26,6 +30,7 @@ _TINY = np.float32(1e-12)
 _SKIN = np.float32(1e-5)  # contacts end this far outside the block surface, clear of rounding
 _CUTOFF = np.float32(20.0)  # softplus tail beyond 20 margins is < 2e-9 of the force scale: skipped
 CHUNK = 16  # worlds per parallel task
+TILE = 32  # resources per tile of the candidate compaction
 
 # discrete actions: no-op, +x, -x, +y, -y (MPE)
 _DIRS = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.float32)
@@ -41,16 +46,16 @@ def _softplus_k(x, k):
 
 
 @njit(inline="always", fastmath=True)
-def _move_past_blocks(x0, y0, dx, dy, vx, vy, blocks, reach):
+def _move_past_blocks(x0, y0, dx, dy, vx, vy, blocks, w, reach):
     """Move (x0, y0) by (dx, dy) without entering any disc of radius ``reach`` round a block centre: stop at
     the first contact and slide the rest of the way along the tangent there (at most 3 contacts per step,
     then stop). The path is never longer than the requested move; the inward velocity is removed."""
     for it in range(3):
         t_hit = _ONE
         hit = -1
-        for b in range(blocks.shape[0]):
-            fx = x0 - blocks[b, 0]
-            fy = y0 - blocks[b, 1]
+        for b in range(blocks.shape[1]):
+            fx = x0 - blocks[w, b, 0]
+            fy = y0 - blocks[w, b, 1]
             c = fx * fx + fy * fy - reach * reach
             bb = fx * dx + fy * dy
             if c < _Z:
@@ -67,8 +72,8 @@ def _move_past_blocks(x0, y0, dx, dy, vx, vy, blocks, reach):
                         hit = b
         if hit < 0:
             return x0 + dx, y0 + dy, vx, vy
-        hx = x0 + t_hit * dx - blocks[hit, 0]
-        hy = y0 + t_hit * dy - blocks[hit, 1]
+        hx = x0 + t_hit * dx - blocks[w, hit, 0]
+        hy = y0 + t_hit * dy - blocks[w, hit, 1]
         hn = np.sqrt(hx * hx + hy * hy)
         if hn > _TINY:
             nx = hx / hn
@@ -76,8 +81,8 @@ def _move_past_blocks(x0, y0, dx, dy, vx, vy, blocks, reach):
         else:
             nx = _ONE
             ny = _Z
-        x0 = blocks[hit, 0] + nx * (reach + _SKIN)
-        y0 = blocks[hit, 1] + ny * (reach + _SKIN)
+        x0 = blocks[w, hit, 0] + nx * (reach + _SKIN)
+        y0 = blocks[w, hit, 1] + ny * (reach + _SKIN)
         rx = (_ONE - t_hit) * dx
         ry = (_ONE - t_hit) * dy
         rn = rx * nx + ry * ny
@@ -93,127 +98,210 @@ def _move_past_blocks(x0, y0, dx, dy, vx, vy, blocks, reach):
     return x0, y0, vx, vy
 
 
+@intrinsic
+def _fmin(typingctx, a, b):
+    """min of two float32 as llvm.minnum with fast-math flags: unlike min() or a compare-select, LLVM
+    vectorises a reduction written with it (env_speed.md §4: 15x on the distance pass)."""
+    sig = types.float32(types.float32, types.float32)
+
+    def codegen(context, builder, signature, args):
+        f32 = ir.FloatType()
+        fn = builder.module.declare_intrinsic("llvm.minnum", [f32], ir.FunctionType(f32, [f32, f32]))
+        return builder.call(fn, args, fastmath=("fast",))
+
+    return sig, codegen
+
+
 @njit(inline="always", fastmath=True)
-def _observe_world(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, obs, dmin, tk_d, tk_i, sensed):
-    """Write obs (N, D) of one world; dmin[i] = squared distance of agent i to its nearest ground resource."""
-    N = pos.shape[0]
-    M = res.shape[0]
-    K = blocks.shape[0]
-    s2 = p[P_SENSE] * p[P_SENSE]
-    share = p[P_SHARE] > _HALF
+def _distances(pos, res, w, d2, best):
+    """d2[i, m] = squared distance agent i - resource m; best[i] = its minimum (sentinels are far away).
+    The inner loop is a vectorisable fmin reduction over the x and y rows of res (2, M)."""
+    for i in range(pos.shape[1]):
+        px = pos[w, i, 0]
+        py = pos[w, i, 1]
+        row = d2[i]
+        b = _BIG
+        for m in range(res.shape[2]):
+            dx = res[w, 0, m] - px
+            dy = res[w, 1, m] - py
+            v = dx * dx + dy * dy
+            row[m] = v
+            b = _fmin(b, v)
+        best[i] = b
+
+
+@njit(inline="always", fastmath=True)
+def _compact_row(row, thr2, out):
+    """Indices m (ascending) with row[m] < thr2 into out; returns their number. Tiles of TILE whose
+    (vectorised) minimum is out of range are skipped, so the cost follows the nearby resources, not M."""
+    M = row.shape[0]
+    n = 0
+    full = M // TILE
+    for k in range(full):
+        lo = k * TILE
+        t = _BIG
+        for q in range(TILE):
+            t = _fmin(t, row[lo + q])
+        if t < thr2:
+            for m in range(lo, lo + TILE):
+                if row[m] < thr2:
+                    out[n] = m
+                    n += 1
+    for m in range(full * TILE, M):
+        if row[m] < thr2:
+            out[n] = m
+            n += 1
+    return n
+
+
+@njit(inline="always", fastmath=True)
+def _candidates(d2, thr2, share, cand, ncand, dsh):
+    """Compaction, in index order, of the resources within sqrt(thr2) of each agent (or, when detections are
+    shared, of any agent: then dsh[m] is the distance to the nearest agent)."""
+    N = d2.shape[0]
+    M = d2.shape[1]
     if share:
         for m in range(M):
-            hit = False
-            for i in range(N):
-                dx = res[m, 0] - pos[i, 0]
-                dy = res[m, 1] - pos[i, 1]
-                if dx * dx + dy * dy < s2:
-                    hit = True
-            sensed[m] = hit
+            v = d2[0, m]
+            for i in range(1, N):
+                v = _fmin(v, d2[i, m])
+            dsh[m] = v
+        n = _compact_row(dsh, thr2, cand[0])
+        for i in range(N):
+            ncand[i] = n
+            if i > 0:
+                for q in range(n):
+                    cand[i, q] = cand[0, q]
+    else:
+        for i in range(N):
+            ncand[i] = _compact_row(d2[i], thr2, cand[i])
+
+
+@njit(inline="always", fastmath=True)
+def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, obs, tk_d, tk_i, d2, cand, ncand,
+                   dsh, dag):
+    """Write obs (N, D) of one world from the candidate lists (resources carried since d2 was computed
+    carry the sentinel and are skipped)."""
+    N = pos.shape[1]
+    K = blocks.shape[1]
+    s2 = p[P_SENSE] * p[P_SENSE]
+    share = p[P_SHARE] > _HALF
     o_agents = 5
     o_res = o_agents + 3 * (N - 1)
     o_blk = o_res + 3 * n_obs_res
     for i in range(N):
-        px = pos[i, 0]
-        py = pos[i, 1]
-        row = obs[i]
-        for c in range(obs.shape[1]):
-            row[c] = _Z
-        row[0] = px
-        row[1] = py
-        row[2] = vel[i, 0]
-        row[3] = vel[i, 1]
-        row[4] = _ONE if held[i] >= 0 else _Z
-        # other agents, nearest first, ties by index (rank sort)
+        for j in range(i, N):
+            dx = pos[w, j, 0] - pos[w, i, 0]
+            dy = pos[w, j, 1] - pos[w, i, 1]
+            dag[i, j] = dx * dx + dy * dy
+            dag[j, i] = dag[i, j]
+    for i in range(N):
+        px = pos[w, i, 0]
+        py = pos[w, i, 1]
+        for c in range(obs.shape[2]):
+            obs[w, i, c] = _Z
+        obs[w, i, 0] = px
+        obs[w, i, 1] = py
+        obs[w, i, 2] = vel[w, i, 0]
+        obs[w, i, 3] = vel[w, i, 1]
+        obs[w, i, 4] = _ONE if held[w, i] >= 0 else _Z
+        # other agents, nearest first, ties by index (rank sort on the precomputed distance matrix)
         for j in range(N):
             if j == i:
                 continue
-            djx = pos[j, 0] - px
-            djy = pos[j, 1] - py
-            dj = djx * djx + djy * djy
+            dj = dag[i, j]
             rank = 0
             for k in range(N):
                 if k == i or k == j:
                     continue
-                dkx = pos[k, 0] - px
-                dky = pos[k, 1] - py
-                dk = dkx * dkx + dky * dky
+                dk = dag[i, k]
                 if dk < dj or (dk == dj and k < j):
                     rank += 1
             base = o_agents + 3 * rank
-            row[base] = djx
-            row[base + 1] = djy
-            row[base + 2] = _ONE if held[j] >= 0 else _Z
-        # resources: nearest on the ground (for the reward) and the nearest sensed ones (bounded insertion)
-        best = _FAR * np.float32(10.0)
+            obs[w, i, base] = pos[w, j, 0] - px
+            obs[w, i, base + 1] = pos[w, j, 1] - py
+            obs[w, i, base + 2] = _ONE if held[w, j] >= 0 else _Z
+        # the nearest sensed resources: bounded insertion over the (index-ordered) candidates
         count = 0
-        for m in range(M):
-            dx = res[m, 0] - px
-            dy = res[m, 1] - py
-            d2 = dx * dx + dy * dy
-            best = min(best, d2)
-            visible = sensed[m] if share else d2 < s2
-            if visible:
-                if count < n_obs_res:
-                    q = count
-                    count += 1
-                elif d2 < tk_d[n_obs_res - 1]:
-                    q = n_obs_res - 1
-                else:
-                    continue
-                while q > 0 and tk_d[q - 1] > d2:
-                    tk_d[q] = tk_d[q - 1]
-                    tk_i[q] = tk_i[q - 1]
-                    q -= 1
-                tk_d[q] = d2
-                tk_i[q] = m
-        dmin[i] = best
+        for q in range(ncand[i]):
+            m = cand[i, q]
+            if res[w, 0, m] >= _HALF_SENTINEL:
+                continue
+            d = d2[i, m]
+            if (dsh[m] if share else d) >= s2:
+                continue
+            if count < n_obs_res:
+                slot = count
+                count += 1
+            elif d < tk_d[n_obs_res - 1]:
+                slot = n_obs_res - 1
+            else:
+                continue
+            while slot > 0 and tk_d[slot - 1] > d:
+                tk_d[slot] = tk_d[slot - 1]
+                tk_i[slot] = tk_i[slot - 1]
+                slot -= 1
+            tk_d[slot] = d
+            tk_i[slot] = m
         for q in range(count):
             m = tk_i[q]
             base = o_res + 3 * q
-            row[base] = res[m, 0] - px
-            row[base + 1] = res[m, 1] - py
-            row[base + 2] = _ONE
+            obs[w, i, base] = res[w, 0, m] - px
+            obs[w, i, base + 1] = res[w, 1, m] - py
+            obs[w, i, base + 2] = _ONE
         # blocks whose edge is within sensing, nearest centre first
         count = 0
         reach = p[P_SENSE] + p[P_R_BLOCK]
         reach2 = reach * reach
         for b in range(K):
-            dx = blocks[b, 0] - px
-            dy = blocks[b, 1] - py
-            d2 = dx * dx + dy * dy
-            if d2 <= reach2 and n_obs_blk > 0:
+            dx = blocks[w, b, 0] - px
+            dy = blocks[w, b, 1] - py
+            d = dx * dx + dy * dy
+            if d <= reach2 and n_obs_blk > 0:
                 if count < n_obs_blk:
-                    q = count
+                    slot = count
                     count += 1
-                elif d2 < tk_d[n_obs_blk - 1]:
-                    q = n_obs_blk - 1
+                elif d < tk_d[n_obs_blk - 1]:
+                    slot = n_obs_blk - 1
                 else:
                     continue
-                while q > 0 and tk_d[q - 1] > d2:
-                    tk_d[q] = tk_d[q - 1]
-                    tk_i[q] = tk_i[q - 1]
-                    q -= 1
-                tk_d[q] = d2
-                tk_i[q] = b
+                while slot > 0 and tk_d[slot - 1] > d:
+                    tk_d[slot] = tk_d[slot - 1]
+                    tk_i[slot] = tk_i[slot - 1]
+                    slot -= 1
+                tk_d[slot] = d
+                tk_i[slot] = b
         for q in range(count):
             b = tk_i[q]
             base = o_blk + 3 * q
-            row[base] = blocks[b, 0] - px
-            row[base + 1] = blocks[b, 1] - py
-            row[base + 2] = _ONE
+            obs[w, i, base] = blocks[w, b, 0] - px
+            obs[w, i, base + 1] = blocks[w, b, 1] - py
+            obs[w, i, base + 2] = _ONE
 
 
 def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, obs, dmin):
     B = pos.shape[0]
+    N = pos.shape[1]
+    M = res.shape[2]
+    s2 = p[P_SENSE] * p[P_SENSE]
+    share = p[P_SHARE] > _HALF
     n_chunks = (B + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
         tk_d = np.empty(max(n_obs_res, n_obs_blk, 1), np.float32)
         tk_i = np.empty(max(n_obs_res, n_obs_blk, 1), np.int64)
-        sensed = np.zeros(res.shape[1], np.bool_)
+        d2 = np.empty((N, M), np.float32)
+        cand = np.empty((N, M), np.int32)
+        ncand = np.empty(N, np.int64)
+        dsh = np.empty(M, np.float32)
+        dag = np.empty((N, N), np.float32)
+        best = np.empty(N, np.float32)
         for w in range(c * CHUNK, min(B, (c + 1) * CHUNK)):
-            _observe_world(p, n_obs_res, n_obs_blk, pos[w], vel[w], held[w], res[w], blocks[w], obs[w],
-                           dmin[w], tk_d, tk_i, sensed)
+            _distances(pos, res, w, d2, best)
+            for i in range(N):
+                dmin[w, i] = best[i]
+            _candidates(d2, s2, share, cand, ncand, dsh)
+            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, obs, tk_d, tk_i, d2, cand, ncand,
+                           dsh, dag)
 
 
 def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
@@ -226,7 +314,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
     """
     B = pos.shape[0]
     N = pos.shape[1]
-    M = res.shape[1]
+    M = res.shape[2]
     K = blocks.shape[1]
     dt = p[P_DT]
     keep = _ONE - p[P_DAMP]
@@ -244,6 +332,9 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
     interval = int(p[P_INTERVAL])
     n_ckpt = collected_at.shape[1]
     hold_count = p[P_HOLD_MODE] > _HALF
+    share = p[P_SHARE] > _HALF
+    cand_r = max(p[P_SENSE], p[P_PICKUP] + vmax * dt + np.float32(1e-4))
+    cand_r2 = cand_r * cand_r
     n_chunks = (B + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
         force = np.empty((N, 2), np.float32)
@@ -253,18 +344,17 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
         dmin = np.empty(N, np.float32)
         tk_d = np.empty(max(n_obs_res, n_obs_blk, 1), np.float32)
         tk_i = np.empty(max(n_obs_res, n_obs_blk, 1), np.int64)
-        sensed = np.zeros(M, np.bool_)
+        d2 = np.empty((N, M), np.float32)
+        cand = np.empty((N, M), np.int32)
+        ncand = np.empty(N, np.int64)
+        dsh = np.empty(M, np.float32)
+        dag = np.empty((N, N), np.float32)
         for w in range(c * CHUNK, min(B, (c + 1) * CHUNK)):
-            P = pos[w]
-            V = vel[w]
-            H = held[w]
-            R = res[w]
-            BL = blocks[w]
             # ---- forces: action + soft contacts on the pre-move positions (MPE) ----
             for i in range(N):
-                old[i, 0] = P[i, 0]
-                old[i, 1] = P[i, 1]
-                held0[i] = H[i]
+                old[i, 0] = pos[w, i, 0]
+                old[i, 1] = pos[w, i, 1]
+                held0[i] = held[w, i]
                 if use_velocity:
                     # desired velocity (m/step -> m/s), norm capped; the body's acceleration cap still holds
                     vx = act_v[w, i, 0] / dt
@@ -273,8 +363,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                     if sp > vmax:
                         vx = vx * (vmax / sp)
                         vy = vy * (vmax / sp)
-                    ax = (vx - keep * V[i, 0]) / dt
-                    ay = (vy - keep * V[i, 1]) / dt
+                    ax = (vx - keep * vel[w, i, 0]) / dt
+                    ay = (vy - keep * vel[w, i, 1]) / dt
                     an = np.sqrt(ax * ax + ay * ay)
                     if an > accel:
                         ax = ax * (accel / an)
@@ -290,8 +380,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
             if cf > _Z:
                 for i in range(N):
                     for j in range(i + 1, N):
-                        dx = P[i, 0] - P[j, 0]
-                        dy = P[i, 1] - P[j, 1]
+                        dx = pos[w, i, 0] - pos[w, j, 0]
+                        dy = pos[w, i, 1] - pos[w, j, 1]
                         dist = np.sqrt(dx * dx + dy * dy)
                         gap = dist - dmin_aa
                         if gap < _CUTOFF * margin:
@@ -302,8 +392,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                             force[j, 1] -= f * dy
                 for i in range(N):
                     for b in range(K):
-                        dx = P[i, 0] - BL[b, 0]
-                        dy = P[i, 1] - BL[b, 1]
+                        dx = pos[w, i, 0] - blocks[w, b, 0]
+                        dy = pos[w, i, 1] - blocks[w, b, 1]
                         dist = np.sqrt(dx * dx + dy * dy)
                         gap = dist - dmin_ab
                         if gap < _CUTOFF * margin:
@@ -312,17 +402,17 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                             force[i, 1] += f * dy
             # ---- integrate: damping, speed cap, walls ----
             for i in range(N):
-                vx = keep * V[i, 0] + force[i, 0] * inv_m * dt
-                vy = keep * V[i, 1] + force[i, 1] * inv_m * dt
+                vx = keep * vel[w, i, 0] + force[i, 0] * inv_m * dt
+                vy = keep * vel[w, i, 1] + force[i, 1] * inv_m * dt
                 sp = np.sqrt(vx * vx + vy * vy)
                 if sp > vmax:
                     vx = vx * (vmax / sp)
                     vy = vy * (vmax / sp)
-                x = P[i, 0] + vx * dt
-                y = P[i, 1] + vy * dt
+                x = pos[w, i, 0] + vx * dt
+                y = pos[w, i, 1] + vy * dt
                 # blocks are solid: move until the first block is hit, then slide along its tangent
                 if K > 0:
-                    x, y, vx, vy = _move_past_blocks(P[i, 0], P[i, 1], x - P[i, 0], y - P[i, 1], vx, vy, BL,
+                    x, y, vx, vy = _move_past_blocks(pos[w, i, 0], pos[w, i, 1], x - pos[w, i, 0], y - pos[w, i, 1], vx, vy, blocks, w,
                                                      dmin_ab)
                 if x > wall:
                     x = wall
@@ -336,41 +426,48 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                 elif y < -wall:
                     y = -wall
                     vy = max(vy, _Z)
-                P[i, 0] = x
-                P[i, 1] = y
-                V[i, 0] = vx
-                V[i, 1] = vy
+                pos[w, i, 0] = x
+                pos[w, i, 1] = y
+                vel[w, i, 0] = vx
+                vel[w, i, 1] = vy
             # ---- deposit, then pick-up; both decided on the holding state at the start of the step ----
             n_dep = 0
             n_pick = 0
             for i in range(N):
-                if held0[i] >= 0 and P[i, 0] * P[i, 0] + P[i, 1] * P[i, 1] < dep2:
+                if held0[i] >= 0 and pos[w, i, 0] * pos[w, i, 0] + pos[w, i, 1] * pos[w, i, 1] < dep2:
                     res_status[w, held0[i]] = 2
-                    H[i] = -1
+                    held[w, i] = -1
                     n_dep += 1
+            # distances on the new positions serve the pick-up prefilter, the observation and the reward:
+            # a resource within reach of this step's segment is within reach + step length of its end
+            _distances(pos, res, w, d2, dmin)
+            _candidates(d2, cand_r2, share, cand, ncand, dsh)
             for i in range(N):
                 if held0[i] >= 0:
                     continue
                 ox = old[i, 0]
                 oy = old[i, 1]
-                sx = P[i, 0] - ox
-                sy = P[i, 1] - oy
+                sx = pos[w, i, 0] - ox
+                sy = pos[w, i, 1] - oy
                 L2 = sx * sx + sy * sy
                 inv_L2 = _ONE / L2 if L2 > _TINY else _Z
-                for m in range(M):
-                    qx = R[m, 0] - ox
-                    qy = R[m, 1] - oy
+                for q in range(ncand[i]):
+                    m = cand[i, q]
+                    qx = res[w, 0, m] - ox
+                    qy = res[w, 1, m] - oy
                     t = (qx * sx + qy * sy) * inv_L2
                     t = min(max(t, _Z), _ONE)
                     ex = qx - t * sx
                     ey = qy - t * sy
                     if ex * ex + ey * ey < pick2:
-                        H[i] = m
+                        held[w, i] = m
                         res_status[w, m] = 1
-                        R[m, 0] = SENTINEL
-                        R[m, 1] = SENTINEL
+                        res[w, 0, m] = SENTINEL
+                        res[w, 1, m] = SENTINEL
                         n_pick += 1
                         break
+            if n_pick > 0:  # the nearest ground resource may just have been picked up
+                _distances(pos, res, w, d2, dmin)
             # ---- contacts on the new positions: overlap counts and collision events ----
             n_aa = 0
             n_ab = 0
@@ -379,8 +476,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
             two_ra2 = (dmin_aa + margin) * (dmin_aa + margin)
             for i in range(N):
                 for j in range(i + 1, N):
-                    dx = P[i, 0] - P[j, 0]
-                    dy = P[i, 1] - P[j, 1]
+                    dx = pos[w, i, 0] - pos[w, j, 0]
+                    dy = pos[w, i, 1] - pos[w, j, 1]
                     touching = dx * dx + dy * dy < two_ra2
                     if touching:
                         overl[i] += _ONE
@@ -391,8 +488,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
             rab2 = (dmin_ab + margin) * (dmin_ab + margin)
             for i in range(N):
                 for b in range(K):
-                    dx = P[i, 0] - BL[b, 0]
-                    dy = P[i, 1] - BL[b, 1]
+                    dx = pos[w, i, 0] - blocks[w, b, 0]
+                    dy = pos[w, i, 1] - blocks[w, b, 1]
                     touching = dx * dx + dy * dy < rab2
                     if touching:
                         overl[i] += _ONE
@@ -400,16 +497,17 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                             n_ab += 1
                     contact_ab[w, i, b] = touching
             # ---- observation on the new state; reward (eq. 5 and 6) ----
-            _observe_world(p, n_obs_res, n_obs_blk, P, V, H, R, BL, obs[w], dmin, tk_d, tk_i, sensed)
+            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, obs, tk_d, tk_i, d2, cand,
+                           ncand, dsh, dag)
             n_holding = 0
             for i in range(N):
-                if H[i] >= 0:
+                if held[w, i] >= 0:
                     n_holding += 1
             hold_term = np.float32(n_holding) if hold_count else np.float32(n_pick)
             shared = p[P_R_HOLD] * hold_term + p[P_R_DEP] * np.float32(n_dep)
             for i in range(N):
-                if H[i] >= 0:
-                    dist = np.sqrt(P[i, 0] * P[i, 0] + P[i, 1] * P[i, 1])
+                if held[w, i] >= 0:
+                    dist = np.sqrt(pos[w, i, 0] * pos[w, i, 0] + pos[w, i, 1] * pos[w, i, 1])
                 elif dmin[i] < _FAR:
                     dist = np.sqrt(dmin[i])
                 else:

@@ -45,7 +45,7 @@ class ActionError(ValueError):
 class WorldState:
     """State of B worlds. Arrays have the batch of worlds as leading axis.
 
-    held[b, i] is the index of the resource agent i carries, or -1. res_pos holds the ground position of each
+    held[b, i] is the index of the resource agent i carries, or -1. res_xy (and its view res_pos) holds the ground position of each
     resource, or a far sentinel once it is carried or collected; res_status is 0 on the ground, 1 carried,
     2 collected. counters columns are COUNTERS. collected_at[b, k] is the number collected at step
     (k + 1) * metrics_interval, -1 until that step is reached.
@@ -54,7 +54,7 @@ class WorldState:
     pos: np.ndarray  # (B, N, 2) float32
     vel: np.ndarray  # (B, N, 2) float32
     held: np.ndarray  # (B, N) int64
-    res_pos: np.ndarray  # (B, M, 2) float32
+    res_xy: np.ndarray  # (B, 2, M) float32: x row and y row (the kernels' distance pass vectorises over M)
     res_status: np.ndarray  # (B, M) int8
     blocks: np.ndarray  # (B, K, 2) float32
     contact_aa: np.ndarray  # (B, N, N) bool, upper triangle used
@@ -69,7 +69,7 @@ class WorldState:
             pos=np.zeros((B, N, 2), np.float32),
             vel=np.zeros((B, N, 2), np.float32),
             held=np.full((B, N), -1, np.int64),
-            res_pos=np.full((B, M, 2), K.SENTINEL, np.float32),
+            res_xy=np.full((B, 2, M), K.SENTINEL, np.float32),
             res_status=np.zeros((B, M), np.int8),
             blocks=np.zeros((B, Kb, 2), np.float32),
             contact_aa=np.zeros((B, N, N), np.bool_),
@@ -80,6 +80,11 @@ class WorldState:
 
     def copy(self) -> "WorldState":
         return WorldState(**{f.name: getattr(self, f.name).copy() for f in dataclasses.fields(self)})
+
+    @property
+    def res_pos(self) -> np.ndarray:
+        """(B, M, 2) writable view of the resources' ground positions."""
+        return self.res_xy.transpose(0, 2, 1)
 
     def counter(self, name: str) -> np.ndarray:
         """(B,) view of one counter column, by name (see COUNTERS)."""
@@ -186,7 +191,7 @@ class ForagingWorld:
         """Recompute the observation of every world from the current state into the obs buffer."""
         s = self.state
         self._observe_kernel(self.params, self.layout.n_resources, self.layout.n_blocks, s.pos, s.vel, s.held,
-                             s.res_pos, s.blocks, self.obs, self._dmin)
+                             s.res_xy, s.blocks, self.obs, self._dmin)
         return self.obs
 
     def check_actions(self, actions) -> np.ndarray:
@@ -223,7 +228,7 @@ class ForagingWorld:
         act_d = self._no_discrete if self.velocity_actions else act
         act_v = act if self.velocity_actions else self._no_velocity
         self._step_kernel(self.params, self.layout.n_resources, self.layout.n_blocks, self.velocity_actions,
-                          act_d, act_v, s.pos, s.vel, s.held, s.res_pos, s.res_status, s.blocks, s.contact_aa,
+                          act_d, act_v, s.pos, s.vel, s.held, s.res_xy, s.res_status, s.blocks, s.contact_aa,
                           s.contact_ab, s.counters, s.collected_at, self.obs, self.rewards, self._done,
                           self._events)
         return StepResult(self.obs, self.rewards, self._done[:, 0], self._done[:, 1], self._events[:, 0],

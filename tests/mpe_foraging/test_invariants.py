@@ -16,7 +16,7 @@ def test_invariants_under_random_actions(seed, layout, blocks, velocity, share, 
     cfg = make_config(layout=layout, n_blocks=blocks, share_detections=share,
                       action_mode="velocity" if velocity else "discrete",
                       # a small arena so that pick-ups, deposits and contacts actually happen
-                      arena_half_size_m=2.6, nest_radius_m=0.3, n_resources=64, block_region_half_m=2.0,
+                      arena_half_size_m=3.0, nest_radius_m=0.3, n_resources=64, block_region_half_m=2.6,
                       max_steps=1000, metrics_interval=10)
     B = 4
     rng = np.random.default_rng(seed)
