@@ -178,6 +178,26 @@ def _candidates(d2, thr2, share, cand, ncand, dsh):
 
 
 @njit(inline="always", fastmath=True)
+def _insert_nearest(tk_d, tk_i, count, cap, d, idx):
+    """Bounded insertion of (d, idx) into the ascending list tk_d[:count] of at most ``cap`` entries; ties keep
+    the earlier (lower-index) entry first. Returns the new count."""
+    if count < cap:
+        slot = count
+        count += 1
+    elif d < tk_d[cap - 1]:
+        slot = cap - 1
+    else:
+        return count
+    while slot > 0 and tk_d[slot - 1] > d:
+        tk_d[slot] = tk_d[slot - 1]
+        tk_i[slot] = tk_i[slot - 1]
+        slot -= 1
+    tk_d[slot] = d
+    tk_i[slot] = idx
+    return count
+
+
+@njit(inline="always", fastmath=True)
 def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, obs, tk_d, tk_i, d2, cand, ncand,
                    dsh, dag):
     """Write obs (N, D) of one world from the candidate lists (resources carried since d2 was computed
@@ -228,21 +248,8 @@ def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, obs,
             if res[w, 0, m] >= _HALF_SENTINEL:
                 continue
             d = d2[i, m]
-            if (dsh[m] if share else d) >= s2:
-                continue
-            if count < n_obs_res:
-                slot = count
-                count += 1
-            elif d < tk_d[n_obs_res - 1]:
-                slot = n_obs_res - 1
-            else:
-                continue
-            while slot > 0 and tk_d[slot - 1] > d:
-                tk_d[slot] = tk_d[slot - 1]
-                tk_i[slot] = tk_i[slot - 1]
-                slot -= 1
-            tk_d[slot] = d
-            tk_i[slot] = m
+            if (dsh[m] if share else d) < s2:
+                count = _insert_nearest(tk_d, tk_i, count, n_obs_res, d, m)
         for q in range(count):
             m = tk_i[q]
             base = o_res + 3 * q
@@ -258,19 +265,7 @@ def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, obs,
             dy = blocks[w, b, 1] - py
             d = dx * dx + dy * dy
             if d <= reach2 and n_obs_blk > 0:
-                if count < n_obs_blk:
-                    slot = count
-                    count += 1
-                elif d < tk_d[n_obs_blk - 1]:
-                    slot = n_obs_blk - 1
-                else:
-                    continue
-                while slot > 0 and tk_d[slot - 1] > d:
-                    tk_d[slot] = tk_d[slot - 1]
-                    tk_i[slot] = tk_i[slot - 1]
-                    slot -= 1
-                tk_d[slot] = d
-                tk_i[slot] = b
+                count = _insert_nearest(tk_d, tk_i, count, n_obs_blk, d, b)
         for q in range(count):
             b = tk_i[q]
             base = o_blk + 3 * q

@@ -131,8 +131,11 @@ class ForagingConfig:
                   f"at most {int(2 * math.pi * self.start_radius_m / (2 * self.agent_radius_m))} agents fit "
                   "round the nest without touching")
         if self.n_blocks:
-            if self.block_region_half_m + self.block_radius_m > self.arena_half_size_m:
-                _fail("block_region_half_m", self.block_region_half_m, "must keep the blocks inside the arena")
+            room = self.wall_limit_m - self.block_radius_m - 4 * self.agent_radius_m
+            if self.block_region_half_m > room:
+                # a block closer to a wall than two agent widths would trap agents between it and the wall
+                _fail("block_region_half_m", self.block_region_half_m,
+                      f"must be <= {room:.3f} m so that a two-agent passage stays between blocks and walls")
             if self.block_region_half_m < self.block_keepout_m:
                 _fail("block_region_half_m", self.block_region_half_m,
                       f"must exceed {self.block_keepout_m:.3f} m, the blocks' keep-out round the start ring")

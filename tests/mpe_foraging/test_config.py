@@ -89,3 +89,9 @@ def test_frozen_and_replace():
     assert v.max_speed_per_step_m == 0.17 and c.max_speed_per_step_m == 0.2
     with pytest.raises(ConfigError, match="n_agents"):
         c.replace(n_agents=-2)
+
+
+def test_blocks_leave_a_passage_to_the_walls():
+    with pytest.raises(ConfigError, match="block_region_half_m=4.5.*two-agent passage"):
+        make_config(n_blocks=12, block_region_half_m=4.5)
+    make_config(n_blocks=0, block_region_half_m=4.5)  # irrelevant without blocks

@@ -280,7 +280,7 @@ def test_kernel_matches_reference_semi_clustered():
 
 def test_kernel_matches_reference_dense_with_blocks_and_sharing():
     # a small crowded world: many pick-ups, deposits, contacts and sensed blocks
-    cfg = make_config(layout="clustered", n_resources=64, n_blocks=6, arena_half_size_m=2.2, nest_radius_m=0.3,
+    cfg = make_config(layout="clustered", n_resources=64, n_blocks=6, arena_half_size_m=2.4, nest_radius_m=0.3,
                       block_region_half_m=1.6, share_detections=True, max_steps=40, metrics_interval=10)
     picks, deps = _compare(cfg, worlds=8, steps=80)
     assert picks > 10 and deps > 0

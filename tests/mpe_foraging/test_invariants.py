@@ -1,6 +1,9 @@
 """Properties that hold under any actions (hypothesis drives seeds, layouts and action sequences)."""
 
+import os
+
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -9,14 +12,15 @@ from mpe_foraging import ForagingWorld, make_config
 LAYOUTS = st.sampled_from(["random", "semi_clustered", "clustered"])
 
 
-@settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 2**31), layout=LAYOUTS, blocks=st.sampled_from([0, 12]),
-       velocity=st.booleans(), share=st.booleans(), steps=st.integers(5, 80))
-def test_invariants_under_random_actions(seed, layout, blocks, velocity, share, steps):
+STRATEGIES = dict(seed=st.integers(0, 2**31), layout=LAYOUTS, blocks=st.sampled_from([0, 12]),
+                  velocity=st.booleans(), share=st.booleans(), steps=st.integers(5, 80))
+
+
+def check_invariants(seed, layout, blocks, velocity, share, steps):
     cfg = make_config(layout=layout, n_blocks=blocks, share_detections=share,
                       action_mode="velocity" if velocity else "discrete",
                       # a small arena so that pick-ups, deposits and contacts actually happen
-                      arena_half_size_m=3.0, nest_radius_m=0.3, n_resources=64, block_region_half_m=2.6,
+                      arena_half_size_m=3.4, nest_radius_m=0.3, n_resources=64, block_region_half_m=2.6,
                       max_steps=1000, metrics_interval=10)
     B = 4
     rng = np.random.default_rng(seed)
@@ -61,3 +65,13 @@ def test_invariants_under_random_actions(seed, layout, blocks, velocity, share, 
             assert np.isin(view[..., 2], [0.0, 1.0]).all()
     reached = s.collected_at[:, : steps // cfg.metrics_interval]
     assert np.all(reached >= 0) and np.all(np.diff(reached, axis=1) >= 0)
+
+
+# reproducible in CI: the same 40 examples every run
+test_invariants_under_random_actions = settings(max_examples=40, deadline=None, derandomize=True)(
+    given(**STRATEGIES)(check_invariants))
+
+# a longer randomised search, for developers: MPE_FORAGING_SOAK=500 pytest -k soak
+_SOAK = int(os.environ.get("MPE_FORAGING_SOAK", "0"))
+test_invariants_soak = pytest.mark.skipif(not _SOAK, reason="set MPE_FORAGING_SOAK=N to run N random examples")(
+    settings(max_examples=max(_SOAK, 1), deadline=None)(given(**STRATEGIES)(check_invariants)))
