@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-from stable_baselines3.common.env_checker import check_env as sb3_check_env  # noqa: F401
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
 
 import gymnasium as gym

@@ -13,7 +13,7 @@ from gymnasium import spaces
 
 from .config import ForagingConfig, make_config
 from .core import N_ACTIONS, ForagingWorld, world_info
-from .rendering import HumanWindow, render_rgb
+from .rendering import render_view
 
 RENDER_MODES = ("human", "rgb_array")
 
@@ -49,7 +49,7 @@ class ForagingEnv(gym.Env):
 
     def __init__(self, render_mode: str | None = None, render_size: int = 600, config: ForagingConfig | None = None,
                  **config_kwargs):
-        self.config = make_config(base=config, **config_kwargs) if config is not None else make_config(**config_kwargs)
+        self.config = make_config(base=config, **config_kwargs)
         self.render_mode = check_render_mode(render_mode)
         self.render_size = int(render_size)
         self.world = ForagingWorld(self.config, 1)
@@ -83,14 +83,7 @@ class ForagingEnv(gym.Env):
     def render(self):
         if self.render_mode is None:
             gym.logger.warn('render() called without a render_mode; make the env with render_mode="rgb_array"')
-            return None
-        frame = render_rgb(self.config, self.world.state, 0, self.render_size)
-        if self.render_mode == "rgb_array":
-            return frame
-        if self._window is None:
-            self._window = HumanWindow(self.render_size, self.metadata["render_fps"])
-        self._window.show(frame)
-        return None
+        return render_view(self)
 
     def close(self):
         if self._window is not None:

@@ -13,7 +13,7 @@ from pettingzoo import ParallelEnv
 from .config import ForagingConfig, make_config
 from .core import N_ACTIONS, ForagingWorld, world_info
 from .gym_env import check_render_mode, draw_layout_seed, observation_space
-from .rendering import HumanWindow, render_rgb
+from .rendering import render_view
 
 
 class ForagingParallelEnv(ParallelEnv):
@@ -22,7 +22,7 @@ class ForagingParallelEnv(ParallelEnv):
 
     def __init__(self, render_mode: str | None = None, render_size: int = 600, config: ForagingConfig | None = None,
                  **config_kwargs):
-        self.config = make_config(base=config, **config_kwargs) if config is not None else make_config(**config_kwargs)
+        self.config = make_config(base=config, **config_kwargs)
         self.render_mode = check_render_mode(render_mode)
         self.render_size = int(render_size)
         self.world = ForagingWorld(self.config, 1)
@@ -88,15 +88,7 @@ class ForagingParallelEnv(ParallelEnv):
         return self.world.obs[0].reshape(-1).copy()
 
     def render(self):
-        if self.render_mode is None:
-            return None
-        frame = render_rgb(self.config, self.world.state, 0, self.render_size)
-        if self.render_mode == "rgb_array":
-            return frame
-        if self._window is None:
-            self._window = HumanWindow(self.render_size, self.metadata["render_fps"])
-        self._window.show(frame)
-        return None
+        return render_view(self)
 
     def close(self):
         if self._window is not None:

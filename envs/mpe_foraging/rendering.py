@@ -104,3 +104,17 @@ class HumanWindow:
     def close(self) -> None:
         self._pg.display.quit()
         self._pg.quit()
+
+
+def render_view(view):
+    """render() of a single-world view (attributes config, world, render_mode, render_size, _window): the frame
+    for "rgb_array", a window update for "human", None without a render mode."""
+    if view.render_mode is None:
+        return None
+    frame = render_rgb(view.config, view.world.state, 0, view.render_size)
+    if view.render_mode == "rgb_array":
+        return frame
+    if view._window is None:
+        view._window = HumanWindow(view.render_size, view.metadata["render_fps"])
+    view._window.show(frame)
+    return None

@@ -231,9 +231,10 @@ def _canonical(cfg, obs):
         ent = out[..., sl].reshape(*out.shape[:-1], n, 3)
         flat = ent.reshape(-1, n, 3)
         for row in flat:
-            key = np.lexsort((row[:, 1], row[:, 0], np.round(np.hypot(row[:, 0], row[:, 1]), 4), row[:, 2] == 0))
-            row[:] = row[key] if sl != L.agents else row[np.lexsort((row[:, 1], row[:, 0],
-                                                                      np.round(np.hypot(row[:, 0], row[:, 1]), 4)))]
+            dist = np.round(np.hypot(row[:, 0], row[:, 1]), 4)
+            # padding (flag 0) stays last for resources and blocks; for agents the flag is "holding"
+            padding = (row[:, 2] == 0) if sl != L.agents else np.zeros(n, bool)
+            row[:] = row[np.lexsort((row[:, 1], row[:, 0], dist, padding))]
         out[..., sl] = flat.reshape(*out.shape[:-1], 3 * n)
     return out
 
