@@ -11,7 +11,7 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet torch==2.13.0
-	$(BIN)/python -m pip install --quiet -e ".[test,render]"
+	$(BIN)/python -m pip install --quiet -e ".[test,render,tune]"
 	rm -f $(VENV)/.installed-*
 	touch $(STAMP)
 
