@@ -43,13 +43,10 @@ class ParameterError(ValueError):
 def check_range(owner: str, name: str, value, low: float, high: float, what: str = "") -> float:
     """``value`` as a float if it is a finite number in [low, high]; else ParameterError naming it."""
     ok = not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
-    if ok:
-        value = float(value)
-        ok = math.isfinite(value) and low <= value <= high
-    if not ok:
-        unit = f" ({what})" if what else ""
-        raise ParameterError(f"{owner}.{name}={value!r} is not allowed: must be a number in [{low:g}, {high:g}]{unit}")
-    return value
+    if ok and math.isfinite(float(value)) and low <= float(value) <= high:
+        return float(value)
+    unit = f" ({what})" if what else ""
+    raise ParameterError(f"{owner}.{name}={value!r} is not allowed: must be a number in [{low:g}, {high:g}]{unit}")
 
 
 def check_choice(owner: str, name: str, value, allowed: tuple) -> Any:

@@ -287,9 +287,10 @@ def _evaluate_batch(model: CPFA, study: optuna.Study, claimed: list[tuple[optuna
 
     res = run_episodes(model, seeds, state=state, on_progress=heartbeat)
     per_trial = res.collected.reshape(len(trials), k)
-    for t, g, collected in zip(trials, generations, per_trial):
+    for i, (t, g, collected) in enumerate(zip(trials, generations, per_trial)):
         value = float(collected.mean())
         t.set_user_attr("collected", [int(c) for c in collected])
+        t.set_user_attr("seeds", [int(x) for x in seeds[i * k:(i + 1) * k]])
         study.tell(t, value)
         log.trial(t.number, value, t.params, g, study.best_value)
     if model.verbose >= 1:
