@@ -94,6 +94,7 @@ def open_storage(storage, retries: int = 6):
         return optuna.storages.JournalStorage(JournalFileBackend(text))
     import sqlalchemy.exc
 
+    text = _with_installed_postgres_driver(text)
     for attempt in range(retries):
         try:
             return optuna.storages.RDBStorage(text)
@@ -102,6 +103,17 @@ def open_storage(storage, retries: int = 6):
             if attempt == retries - 1:
                 raise
             time.sleep(0.3 * (attempt + 1))
+
+
+def _with_installed_postgres_driver(url: str) -> str:
+    """``postgresql://`` means psycopg 3 to SQLAlchemy 2.1; use psycopg2 (our ``tune`` extra) if that is what exists."""
+    if not url.startswith("postgresql://"):
+        return url
+    import importlib.util
+
+    if importlib.util.find_spec("psycopg") is None and importlib.util.find_spec("psycopg2") is not None:
+        return "postgresql+psycopg2://" + url[len("postgresql://"):]
+    return url
 
 
 def _create_study(storage, name: str, sampler, retries: int = 6) -> optuna.Study:
