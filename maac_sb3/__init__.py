@@ -4,5 +4,8 @@ Importing it registers the foraging gymnasium ids (through ``mpe_foraging``).
 """
 
 import mpe_foraging  # noqa: F401  (registers the gymnasium ids)
+from maac_sb3.maac import MAAC, MAACPolicy, MAACReplayBuffer
 
 __version__ = "0.1.0"
+
+__all__ = ["MAAC", "MAACPolicy", "MAACReplayBuffer"]

@@ -1,0 +1,87 @@
+"""MAAC's replay buffer: SB3's ``ReplayBuffer`` plus the per-agent rewards of ``info["agent_rewards"]``.
+
+The reference standardises each agent's rewards with the mean and standard deviation of that agent's whole
+filled buffer on every sample (shared/reference/maac.md §1.6). Recomputing them costs O(capacity) per sample
+(15 ms at 1M entries); this buffer keeps float64 running sums of r and r^2 per agent, updated as rows are
+written and overwritten, so the same statistics cost O(n_agents) per sample.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.vec_env import VecNormalize
+
+from maac_sb3.common.contract import agent_rewards_from_infos, check_spaces
+
+
+class MAACReplayBufferSamples(NamedTuple):
+    observations: th.Tensor  # (B, N, D)
+    actions: th.Tensor  # (B, N) int64
+    next_observations: th.Tensor  # (B, N, D)
+    dones: th.Tensor  # (B, 1): 1 where the episode terminated (a time limit is not a termination)
+    rewards: th.Tensor  # (B, 1) team reward as the env returned it
+    agent_rewards: th.Tensor  # (B, N) per-agent rewards, raw (standardise with reward_statistics())
+
+
+class MAACReplayBuffer(ReplayBuffer):
+    """``ReplayBuffer`` that also stores ``infos[i]["agent_rewards"]`` (n_agents,) for every transition.
+
+    Arguments as ``ReplayBuffer``; ``buffer_size`` counts transitions over all envs, as in SB3.
+    """
+
+    def __init__(self, buffer_size: int, observation_space: spaces.Box, action_space: spaces.MultiDiscrete,
+                 device: th.device | str = "auto", n_envs: int = 1, optimize_memory_usage: bool = False,
+                 handle_timeout_termination: bool = True):
+        super().__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs,
+                         optimize_memory_usage=optimize_memory_usage,
+                         handle_timeout_termination=handle_timeout_termination)
+        self.n_agents = check_spaces(observation_space, action_space)[0]
+        self.agent_rewards = np.zeros((self.buffer_size, self.n_envs, self.n_agents), dtype=np.float32)
+        self._reward_sum = np.zeros(self.n_agents, dtype=np.float64)
+        self._reward_sq_sum = np.zeros(self.n_agents, dtype=np.float64)
+
+    def add(self, obs, next_obs, action, reward, done, infos) -> None:
+        rows = agent_rewards_from_infos(infos, self.n_agents)
+        if self.full:  # the row at pos is about to be overwritten: take it out of the sums
+            old = self.agent_rewards[self.pos].astype(np.float64)
+            self._reward_sum -= old.sum(0)
+            self._reward_sq_sum -= np.square(old).sum(0)
+        self.agent_rewards[self.pos] = rows
+        rows64 = rows.astype(np.float64)
+        self._reward_sum += rows64.sum(0)
+        self._reward_sq_sum += np.square(rows64).sum(0)
+        super().add(obs, next_obs, action, reward, done, infos)
+
+    def n_transitions(self) -> int:
+        """Transitions stored, over all envs."""
+        return self.size() * self.n_envs
+
+    def reward_statistics(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-agent mean and (population) standard deviation of every stored agent reward, as
+        ``np.mean`` / ``np.std`` over the filled buffer would give them."""
+        count = max(self.n_transitions(), 1)
+        mean = self._reward_sum / count
+        var = np.maximum(self._reward_sq_sum / count - mean**2, 0.0)
+        return mean, np.sqrt(var)
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> MAACReplayBufferSamples:
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        if self.optimize_memory_usage:
+            next_obs = self.observations[(batch_inds + 1) % self.buffer_size, env_indices]
+        else:
+            next_obs = self.next_observations[batch_inds, env_indices]
+        dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
+        data = (
+            self._normalize_obs(self.observations[batch_inds, env_indices], env),
+            self.actions[batch_inds, env_indices].astype(np.int64),
+            self._normalize_obs(next_obs, env),
+            dones.reshape(-1, 1),
+            self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env),
+            self.agent_rewards[batch_inds, env_indices],
+        )
+        return MAACReplayBufferSamples(*(self.to_torch(x, copy=False) for x in data))

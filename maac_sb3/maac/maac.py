@@ -1,0 +1,385 @@
+"""MAAC (Iqbal & Sha, ICML 2019) as a Stable-Baselines3 off-policy algorithm.
+
+Defaults and semantics are those of the reference implementation (shared/reference/maac.md §1); each place
+where the reference does something unusual is a named option whose default keeps the reference's behaviour.
+docs/maac.md maps every equation to the line that computes it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Any, ClassVar, NamedTuple, TypeVar
+
+import numpy as np
+import torch as th
+import torch.nn.functional as F
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
+
+from maac_sb3.common.contract import EnvContractError, check_spaces
+from maac_sb3.maac.buffers import MAACReplayBuffer, MAACReplayBufferSamples
+from maac_sb3.maac.policies import (BatchMoments, MAACPolicy, PolicySample, actor_parameters_per_agent_clip,
+                                    attention_entropy, batch_moments, sample_actions)
+
+SelfMAAC = TypeVar("SelfMAAC", bound="MAAC")
+
+
+class Batch(NamedTuple):
+    """A replay sample, agent-major, as the update round uses it."""
+
+    obs: th.Tensor  # (N, B, D)
+    next_obs: th.Tensor  # (N, B, D)
+    actions: th.Tensor  # (N, B) int64
+    onehot: th.Tensor  # (N, B, A)
+    rewards: th.Tensor  # (N, B) per-agent rewards, standardised if normalize_rewards
+    not_done: th.Tensor  # (1, B) 0 where the episode terminated
+    moments: BatchMoments  # of obs
+    next_moments: BatchMoments  # of next_obs
+
+POLICY_GRADIENTS = ("sampled", "expected")
+
+
+class MAAC(OffPolicyAlgorithm):
+    """Multi-Actor-Attention-Critic: per-agent categorical actors, one attention critic, soft Q targets.
+
+    The env must honour the multi-agent contract (docs/maac.md): observations ``(n_agents, obs_dim)``,
+    actions ``MultiDiscrete([A] * n_agents)``, a scalar team reward and ``info["agent_rewards"]``.
+
+    :param policy: ``"MlpPolicy"`` (= :class:`MAACPolicy`) or a subclass
+    :param env: the env (a VecEnv, a gymnasium env or a registered id)
+    :param learning_rate: policies' Adam learning rate (reference ``pi_lr`` 1e-3), a float or schedule
+    :param critic_learning_rate: critic's Adam learning rate (reference ``q_lr`` 1e-3); None: ``learning_rate``
+    :param buffer_size: replay capacity in transitions over all envs (reference ``buffer_length`` 1e6)
+    :param learning_starts: updates begin once this many transitions are stored (reference: ``batch_size``)
+    :param batch_size: transitions per update round, shared by critic and policies (reference 1024)
+    :param tau: Polyak coefficient of the target critic and target policies after every round (reference 1e-3)
+    :param gamma: discount (reference 0.99)
+    :param train_freq: SB3 collection unit between calls to ``train`` (default 1 vector step)
+    :param gradient_steps: update rounds per trigger (reference ``num_updates`` 4)
+    :param steps_per_update: with an int, a trigger is each time the transition count crosses a multiple of
+        it (reference ``steps_per_update`` 100: 4 rounds per 100 transitions); with None, every ``train`` call
+        runs ``gradient_steps`` rounds (SB3's rule; -1 = as many as collected steps)
+    :param reward_scale: scales the entropy term: alpha = 1 / reward_scale (reference 100)
+    :param attention_reg: weight of the attention-logit L2 term (reference 1e-3)
+    :param policy_reg: weight of the policy-logit L2 term (reference 1e-3)
+    :param critic_max_grad_norm: critic gradient clip; None: 10 * n_agents (reference)
+    :param policy_max_grad_norm: each agent's policy gradient clip (reference 0.5)
+    :param normalize_rewards: standardise each agent's reward with the whole buffer's mean/std (reference)
+    :param entropy_in_bootstrap: False (reference): ``y = r + gamma (1-d) Q' - log pi'/reward_scale``, the
+        entropy term neither discounted nor masked; True: SAC's ``y = r + gamma (1-d) (Q' - log pi'/scale)``
+    :param scale_encoder_grads: True (reference): the per-agent observation+action encoders get the shared
+        modules' 1/N gradient scaling too (MAAC issue #28); False scales only the attention maps
+    :param policy_gradient: ``"sampled"`` (reference): score function with one sampled action;
+        ``"expected"``: the exact expectation over all actions, using ``all_q``
+    :param uniform_warmup: act uniformly at random before ``learning_starts`` (SB3's habit); the reference
+        acts with its untrained policies from the start (False)
+    :param bf16: run the forward passes of the update under bfloat16 autocast (CPU AMX); off by default
+    :param replay_buffer_class: default :class:`MAACReplayBuffer` (it must store ``agent_rewards``)
+    :param replay_buffer_kwargs: its extra arguments
+    :param optimize_memory_usage: SB3's memory-saving buffer layout
+    :param policy_kwargs: :class:`MAACPolicy` arguments (hidden sizes, heads, critic weight decay ...)
+    :param stats_window_size: SB3 logging window
+    :param tensorboard_log: TensorBoard folder
+    :param verbose: 0, 1 or 2
+    :param seed: seed for torch, numpy, random and the env
+    :param device: "cpu", "cuda" or "auto"
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MAACPolicy, "MAACPolicy": MAACPolicy}
+    policy: MAACPolicy
+    replay_buffer: MAACReplayBuffer
+
+    def __init__(
+        self,
+        policy: str | type[MAACPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 1e-3,
+        critic_learning_rate: float | Schedule | None = None,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 1024,
+        batch_size: int = 1024,
+        tau: float = 1e-3,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 4,
+        steps_per_update: int | None = 100,
+        reward_scale: float = 100.0,
+        attention_reg: float = 1e-3,
+        policy_reg: float = 1e-3,
+        critic_max_grad_norm: float | None = None,
+        policy_max_grad_norm: float = 0.5,
+        normalize_rewards: bool = True,
+        entropy_in_bootstrap: bool = False,
+        scale_encoder_grads: bool = True,
+        policy_gradient: str = "sampled",
+        uniform_warmup: bool = False,
+        bf16: bool = False,
+        replay_buffer_class: type[MAACReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        policy_kwargs: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        super().__init__(
+            policy, env, learning_rate, buffer_size, learning_starts, batch_size, tau, gamma, train_freq,
+            gradient_steps, action_noise=None, replay_buffer_class=replay_buffer_class or MAACReplayBuffer,
+            replay_buffer_kwargs=replay_buffer_kwargs, optimize_memory_usage=optimize_memory_usage,
+            policy_kwargs=policy_kwargs, stats_window_size=stats_window_size, tensorboard_log=tensorboard_log,
+            verbose=verbose, device=device, seed=seed, sde_support=False, support_multi_env=True,
+            supported_action_spaces=None,  # checked in _setup_model with a clearer message
+        )
+        self.critic_learning_rate = critic_learning_rate
+        self.steps_per_update = steps_per_update
+        self.reward_scale = reward_scale
+        self.attention_reg = attention_reg
+        self.policy_reg = policy_reg
+        self.critic_max_grad_norm = critic_max_grad_norm
+        self.policy_max_grad_norm = policy_max_grad_norm
+        self.normalize_rewards = normalize_rewards
+        self.entropy_in_bootstrap = entropy_in_bootstrap
+        self.scale_encoder_grads = scale_encoder_grads
+        self.policy_gradient = policy_gradient
+        self.uniform_warmup = uniform_warmup
+        self.bf16 = bf16
+        self._pending_rounds = 0
+        if _init_setup_model:
+            self._setup_model()
+
+    # --- set-up ------------------------------------------------------------------------------------------
+    def _check_hyperparameters(self) -> None:
+        checks = [
+            ("batch_size", self.batch_size, self.batch_size >= 2, "an int >= 2 (BatchNorm needs 2 rows)"),
+            ("tau", self.tau, 0.0 <= self.tau <= 1.0, "a float in [0, 1]"),
+            ("gamma", self.gamma, 0.0 <= self.gamma <= 1.0, "a float in [0, 1]"),
+            ("reward_scale", self.reward_scale, self.reward_scale > 0, "a float > 0 (alpha = 1/reward_scale)"),
+            ("policy_gradient", self.policy_gradient, self.policy_gradient in POLICY_GRADIENTS,
+             f"one of {POLICY_GRADIENTS}"),
+            ("steps_per_update", self.steps_per_update,
+             self.steps_per_update is None or int(self.steps_per_update) > 0, "None or an int > 0"),
+            ("policy_max_grad_norm", self.policy_max_grad_norm, self.policy_max_grad_norm > 0, "a float > 0"),
+            ("critic_max_grad_norm", self.critic_max_grad_norm,
+             self.critic_max_grad_norm is None or self.critic_max_grad_norm > 0, "None or a float > 0"),
+        ]
+        for name, value, ok, allowed in checks:
+            if not ok:
+                raise ValueError(f"MAAC.{name}={value!r} is not allowed: {allowed}")
+
+    def _setup_model(self) -> None:
+        self._check_hyperparameters()
+        self.n_agents, self.obs_dim, self.n_actions = check_spaces(self.observation_space, self.action_space)
+        if self.critic_learning_rate is not None:
+            self.policy_kwargs["critic_lr_schedule"] = FloatSchedule(self.critic_learning_rate)
+        super()._setup_model()
+        if not isinstance(self.replay_buffer, MAACReplayBuffer):
+            raise EnvContractError(f"replay_buffer_class={type(self.replay_buffer).__name__} is not allowed: "
+                                   "MAAC needs a MAACReplayBuffer (it stores infos['agent_rewards'])")
+        self._create_aliases()
+
+    def _create_aliases(self) -> None:
+        self.actor = self.policy.actor
+        self.actor_target = self.policy.actor_target
+        self.critic = self.policy.critic
+        self.critic_target = self.policy.critic_target
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "actor", "actor_target", "critic", "critic_target"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "actor.optimizer", "critic.optimizer"], []
+
+    # --- acting and the update schedule -------------------------------------------------------------------
+    def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
+        if self.uniform_warmup and self.num_timesteps < learning_starts:
+            actions = np.array([self.action_space.sample() for _ in range(n_envs)])
+        else:  # the reference explores by sampling its categorical policies from the first step
+            actions, _ = self.predict(self._last_obs, deterministic=False)
+        return actions, actions
+
+    def _on_step(self) -> None:
+        """Count the update rounds owed: ``gradient_steps`` each time the transition count crosses a multiple of
+        ``steps_per_update`` with at least ``learning_starts`` transitions stored (reference main.py L85)."""
+        if self.steps_per_update is None:
+            return
+        t, n = self.num_timesteps, self.n_envs
+        crossed = t // self.steps_per_update - (t - n) // self.steps_per_update
+        if crossed and self.replay_buffer.n_transitions() >= self.learning_starts:
+            self._pending_rounds += crossed * self.gradient_steps
+
+    # --- one update round -----------------------------------------------------------------------------------
+    def _autocast(self):
+        if self.bf16:
+            return th.autocast(device_type=self.device.type, dtype=th.bfloat16)
+        return contextlib.nullcontext()
+
+    def train(self, gradient_steps: int, batch_size: int = 1024) -> None:
+        if self.steps_per_update is not None:
+            gradient_steps, self._pending_rounds = self._pending_rounds, 0
+        if gradient_steps <= 0:
+            return
+        self.policy.set_training_mode(True)
+        optimizers = [self.actor.optimizer, self.critic.optimizer]
+        self._update_learning_rate(self.actor.optimizer)
+        if self.policy.critic_lr_schedule is not None:
+            update_learning_rate(self.critic.optimizer,
+                                 self.policy.critic_lr_schedule(self._current_progress_remaining))
+        else:
+            self._update_learning_rate(optimizers)
+        stats: dict[str, list[float]] = {}
+        for _ in range(gradient_steps):
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            for key, value in self.update_round(data).items():
+                stats.setdefault(key, []).append(value)
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        for key, values in stats.items():
+            self.logger.record(f"train/{key}", float(np.mean(values)))
+
+    def agent_rewards(self, data) -> th.Tensor:
+        """The sampled per-agent rewards (N, B), standardised by the buffer's statistics if asked (reference
+        buffer.py L78-82; a zero std is left unscaled instead of dividing by zero)."""
+        rewards = data.agent_rewards
+        if self.normalize_rewards:
+            mean, std = self.replay_buffer.reward_statistics()
+            std = np.where(std > 0, std, 1.0)
+            rewards = (rewards - th.as_tensor(mean, dtype=rewards.dtype, device=rewards.device)) / th.as_tensor(
+                std, dtype=rewards.dtype, device=rewards.device)
+        return rewards.T
+
+    def prepare_batch(self, data: MAACReplayBufferSamples) -> Batch:
+        """A replay sample in the networks' agent-major layout, with its BatchNorm statistics."""
+        obs = data.observations.transpose(0, 1).contiguous()  # (N, B, D)
+        next_obs = data.next_observations.transpose(0, 1).contiguous()
+        actions = data.actions.T  # (N, B)
+        # one set of batch statistics per batch serves every BatchNorm that sees it (critic, actor, targets)
+        return Batch(obs, next_obs, actions, F.one_hot(actions, self.n_actions).float(), self.agent_rewards(data),
+                     1.0 - data.dones.view(1, -1), batch_moments(obs), batch_moments(next_obs))
+
+    def td_target(self, batch: Batch) -> tuple[th.Tensor, PolicySample]:
+        """``y_i = r_i + gamma (1 - d) Q'_i(o', a') - log pi'_i(a'_i | o'_i) / reward_scale`` with a' drawn from the
+        target policies (paper eq. 2 as the reference codes it; ``entropy_in_bootstrap`` puts the entropy term
+        inside the discounted bracket). Returns y (N, B) and the draw."""
+        alpha = 1.0 / self.reward_scale
+        with th.no_grad(), self._autocast():
+            next_pi = sample_actions(self.actor_target(batch.next_obs, batch.next_moments).float())
+            next_onehot = F.one_hot(next_pi.actions, self.n_actions).float()
+            next_q = self.critic_target(batch.next_obs, next_onehot, batch.next_moments).q.float()
+            if self.entropy_in_bootstrap:
+                target = batch.rewards + self.gamma * batch.not_done * (next_q - alpha * next_pi.log_pi)
+            else:
+                target = batch.rewards + self.gamma * batch.not_done * next_q - alpha * next_pi.log_pi
+        return target, next_pi
+
+    def critic_update(self, batch: Batch) -> dict[str, float]:
+        """``sum_i MSE(Q_i(o, a), y_i) + attention_reg * sum_i sum_heads mean(logits^2)``; the shared modules'
+        gradients scaled by 1/N, the whole gradient clipped to ``critic_max_grad_norm`` (10 N), one Adam step."""
+        target, _ = self.td_target(batch)
+        with self._autocast():
+            out = self.critic(batch.obs, batch.onehot, batch.moments)
+        q = out.q.float()
+        critic_loss = F.mse_loss(q, target, reduction="none").mean(1).sum()
+        attention_loss = self.attention_reg * out.attention_logit_sq.float()
+        self.critic.optimizer.zero_grad(set_to_none=True)
+        (critic_loss + attention_loss).backward()
+        shared = self.critic.shared_parameters()
+        if self.scale_encoder_grads:
+            shared = [*shared, *self.critic.sa_encoder.parameters()]
+        for p in shared:
+            p.grad.mul_(1.0 / self.n_agents)
+        max_norm = self.critic_max_grad_norm or 10.0 * self.n_agents
+        grad_norm = th.nn.utils.clip_grad_norm_(self.critic.parameters(), max_norm)
+        self.critic.optimizer.step()
+        return {"critic_loss": critic_loss.item(), "attention_reg_loss": attention_loss.item(),
+                "attention_entropy": attention_entropy(out.attention.float()).item(), "q_mean": q.mean().item(),
+                "critic_grad_norm": float(grad_norm)}
+
+    def policy_objective(self, batch: Batch) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        """Each agent's policy loss (N,) on a fresh draw from the current policies (paper eq. 3-4):
+        ``mean[log pi_i(a_i) (log pi_i(a_i)/reward_scale - (Q_i(o, a) - b_i))] + policy_reg mean(logits^2)`` with
+        the counterfactual baseline ``b_i = sum_c pi_i(c | o_i) Q_i(o, (a_-i, c))`` (``"expected"``: the exact
+        expectation over agent i's actions instead of one draw)."""
+        alpha = 1.0 / self.reward_scale
+        with self._autocast():
+            logits = self.actor(batch.obs, batch.moments).float()
+        pi = sample_actions(logits)
+        with th.no_grad(), self._autocast():
+            critic_pi = self.critic(batch.obs, F.one_hot(pi.actions, self.n_actions).float(), batch.moments)
+        all_q = critic_pi.all_q.float()
+        baseline = (pi.probs.detach() * all_q).sum(-1)
+        if self.policy_gradient == "sampled":
+            advantage = critic_pi.q.float() - baseline
+            per_agent = (pi.log_pi * (alpha * pi.log_pi - advantage).detach()).mean(1)
+        else:
+            advantage = all_q - baseline.unsqueeze(-1)
+            per_agent = (pi.probs * (alpha * pi.log_probs - advantage.detach())).sum(-1).mean(1)
+        logit_reg = self.policy_reg * logits.square().mean(dim=(1, 2))
+        return per_agent + logit_reg, {"pi": pi, "all_q": all_q, "q": critic_pi.q.float(), "baseline": baseline,
+                                       "advantage": advantage, "policy_loss": per_agent}
+
+    def policy_update(self, batch: Batch) -> dict[str, float]:
+        """One Adam step of every policy on its own loss, each agent's gradient clipped to
+        ``policy_max_grad_norm`` (0.5) separately, as the reference's sequential per-agent updates do."""
+        losses, parts = self.policy_objective(batch)
+        self.actor.optimizer.zero_grad(set_to_none=True)
+        losses.sum().backward()  # the agents' parameters are disjoint: each gets the gradient of its own loss
+        grad_norms = actor_parameters_per_agent_clip(self.actor, self.policy_max_grad_norm)
+        self.actor.optimizer.step()
+        pi = parts["pi"]
+        return {"policy_loss": parts["policy_loss"].sum().item(),
+                "entropy": -(pi.probs * pi.log_probs).sum(-1).mean().item(),
+                "policy_grad_norm": grad_norms.mean().item()}
+
+    def update_targets(self) -> None:
+        """``theta' <- (1 - tau) theta' + tau theta`` for the target critic and target policies (parameters only:
+        the reference does not blend BatchNorm buffers, and the targets always use batch statistics)."""
+        with th.no_grad():
+            for net, target_net in ((self.critic, self.critic_target), (self.actor, self.actor_target)):
+                th._foreach_lerp_(list(target_net.parameters()), list(net.parameters()), self.tau)
+
+    def update_round(self, data: MAACReplayBufferSamples) -> dict[str, float]:
+        """One reference round on one sample: critic update, policy update, target update (maac.md §1.3)."""
+        batch = self.prepare_batch(data)
+        stats = self.critic_update(batch)
+        stats.update(self.policy_update(batch))
+        self.update_targets()
+        return stats
+
+    def learn(self: SelfMAAC, total_timesteps: int, callback: MaybeCallback = None, log_interval: int = 4,
+              tb_log_name: str = "MAAC", reset_num_timesteps: bool = True, progress_bar: bool = False) -> SelfMAAC:
+        return super().learn(total_timesteps=total_timesteps, callback=callback, log_interval=log_interval,
+                             tb_log_name=tb_log_name, reset_num_timesteps=reset_num_timesteps,
+                             progress_bar=progress_bar)
+
+    @classmethod
+    def load(cls, path, env: GymEnv | None = None, device: th.device | str = "auto", custom_objects=None,
+             print_system_info: bool = False, force_reset: bool = True, **kwargs):
+        """As SB3's ``load``; an env whose spaces differ from the model's gives an :class:`EnvContractError`
+        that names both."""
+        try:
+            return super().load(path, env=env, device=device, custom_objects=custom_objects,
+                                print_system_info=print_system_info, force_reset=force_reset, **kwargs)
+        except ValueError as err:
+            if env is None or not str(err).startswith(("Observation spaces do not match",
+                                                       "Action spaces do not match")):
+                raise
+            raise EnvContractError(
+                f"the model in {path} does not match the env: {err}. A MAAC model only runs on envs with the "
+                "observation and action spaces it was trained on (same n_agents, obs_dim and n_actions)") from None
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """As SB3's, with a message that names the shapes when the env does not match the model."""
+        try:
+            check_spaces(env.observation_space, env.action_space)
+            super().set_env(env, force_reset)
+        except ValueError as err:
+            raise EnvContractError(
+                f"this MAAC model was trained for observation_space={self.observation_space} and "
+                f"action_space={self.action_space}; the env has observation_space={env.observation_space} and "
+                f"action_space={env.action_space}: {err}") from None
+

@@ -1,0 +1,143 @@
+"""MAAC behaves like any SB3 algorithm: learn, callbacks, TensorBoard, save/load, errors."""
+
+import glob
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper, VecMonitor
+
+from maac_sb3 import MAAC
+from maac_sb3.common import EnvContractError
+from tests.maac.helpers import small_env, small_model
+
+
+@pytest.mark.parametrize("n_envs", [1, 12])
+def test_maac_learn_with_progress_bar(n_envs):
+    model = small_model(n_envs=n_envs)
+    model.learn(300 if n_envs == 1 else 1200, progress_bar=True)
+    assert model.num_timesteps >= (300 if n_envs == 1 else 1200)
+    assert model._n_updates > 0
+    obs = model.get_env().reset()
+    actions, _ = model.predict(obs, deterministic=True)
+    assert actions.shape == (n_envs, 3) and actions.dtype.kind == "i"
+    single, _ = model.predict(obs[0])
+    assert single.shape == (3,)
+
+
+def test_maac_save_load_round_trip(tmp_path):
+    env = small_env()
+    model = small_model(env=env)
+    model.learn(400)
+    model.save(tmp_path / "maac")
+    model.save_replay_buffer(tmp_path / "buffer")
+    obs = env.reset()
+    loaded = MAAC.load(tmp_path / "maac", env=small_env())
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    for key, value in model.policy.state_dict().items():
+        assert th.equal(value, loaded.policy.state_dict()[key]), key
+    for opt in ("actor", "critic"):
+        saved = getattr(model, opt).optimizer.state_dict()
+        restored = getattr(loaded, opt).optimizer.state_dict()
+        assert saved["param_groups"][0]["lr"] == restored["param_groups"][0]["lr"]
+        for pid, state in saved["state"].items():
+            for k, v in state.items():
+                assert th.equal(v, restored["state"][pid][k]), (opt, pid, k)
+    loaded.load_replay_buffer(tmp_path / "buffer")
+    assert loaded.replay_buffer.n_transitions() == model.replay_buffer.n_transitions()
+    np.testing.assert_array_equal(loaded.replay_buffer.agent_rewards, model.replay_buffer.agent_rewards)
+    np.testing.assert_allclose(loaded.replay_buffer.reward_statistics(), model.replay_buffer.reward_statistics())
+    # continue: the counters go on, nothing restarts
+    updates = loaded._n_updates
+    loaded.learn(200, reset_num_timesteps=False)
+    assert loaded.num_timesteps >= 600 and loaded._n_updates > updates
+    # predict-only load without an env
+    bare = MAAC.load(tmp_path / "maac")
+    np.testing.assert_array_equal(bare.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+def test_maac_eval_and_checkpoint_callbacks(tmp_path):
+    model = small_model(env=VecMonitor(small_env()))
+    eval_cb = EvalCallback(VecMonitor(small_env(seed=100)), n_eval_episodes=2, eval_freq=100,
+                           best_model_save_path=str(tmp_path / "best"), log_path=str(tmp_path / "eval"))
+    ckpt = CheckpointCallback(save_freq=100, save_path=str(tmp_path / "ckpt"), save_replay_buffer=True)
+    model.learn(600, callback=[eval_cb, ckpt])
+    assert (tmp_path / "best" / "best_model.zip").exists()
+    assert np.load(tmp_path / "eval" / "evaluations.npz")["results"].shape[1] == 2
+    assert glob.glob(str(tmp_path / "ckpt" / "rl_model_*_steps.zip"))
+    assert glob.glob(str(tmp_path / "ckpt" / "rl_model_replay_buffer_*_steps.pkl"))
+    MAAC.load(sorted(glob.glob(str(tmp_path / "ckpt" / "rl_model_*_steps.zip")))[-1], env=small_env())
+
+
+def test_maac_tensorboard_tags(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    model = small_model(tensorboard_log=str(tmp_path))
+    model.learn(400, log_interval=1)
+    (run,) = glob.glob(str(tmp_path / "MAAC_*"))
+    acc = EventAccumulator(run)
+    acc.Reload()
+    tags = set(acc.Tags()["scalars"])
+    for tag in ("train/critic_loss", "train/policy_loss", "train/entropy", "train/attention_entropy"):
+        assert tag in tags, (tag, sorted(tags))
+
+
+class _DiscreteEnv(gym.Env):
+    observation_space = spaces.Box(-1, 1, (3, 4), np.float32)
+    action_space = spaces.Discrete(5)
+
+    def reset(self, *, seed=None, options=None):
+        return np.zeros((3, 4), np.float32), {}
+
+    def step(self, action):
+        return np.zeros((3, 4), np.float32), 0.0, False, False, {"agent_rewards": np.zeros(3)}
+
+
+class _UnequalEnv(_DiscreteEnv):
+    action_space = spaces.MultiDiscrete([5, 4, 5])
+
+
+def test_maac_rejects_a_non_multidiscrete_action_space():
+    with pytest.raises(EnvContractError, match=r"action_space=Discrete\(5\) is not allowed: MAAC needs MultiDiscrete"):
+        MAAC("MlpPolicy", DummyVecEnv([_DiscreteEnv]))
+
+
+def test_maac_rejects_unequal_action_counts():
+    with pytest.raises(EnvContractError, match=r"action_space.nvec=\[5, 4, 5\] is not allowed: every agent"):
+        MAAC("MlpPolicy", DummyVecEnv([_UnequalEnv]))
+
+
+class _DropAgentRewards(VecEnvWrapper):
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for info in infos:
+            info.pop("agent_rewards")
+        return obs, rewards, dones, infos
+
+
+def test_maac_rejects_infos_without_agent_rewards():
+    model = small_model(env=_DropAgentRewards(small_env()))
+    with pytest.raises(EnvContractError, match=r"infos\[i\]\['agent_rewards'\] is missing"):
+        model.learn(10)
+
+
+def test_maac_load_against_an_env_of_another_shape(tmp_path):
+    model = small_model()
+    model.save(tmp_path / "maac")
+    other = small_env(n_agents=4)
+    with pytest.raises(EnvContractError, match=r"does not match the env: Observation spaces do not match"):
+        MAAC.load(tmp_path / "maac", env=other)
+    with pytest.raises(EnvContractError, match=r"trained for observation_space=Box"):
+        model.set_env(other)
+
+
+def test_maac_rejects_bad_hyperparameters():
+    with pytest.raises(ValueError, match=r"MAAC.policy_gradient='mean' is not allowed: one of \('sampled', 'expected'\)"):
+        small_model(policy_gradient="mean")
+    with pytest.raises(ValueError, match=r"MAAC.reward_scale=0 is not allowed"):
+        small_model(reward_scale=0)
