@@ -1,0 +1,254 @@
+"""MAAC update-round speed, batched vs the per-agent-loop reference semantics, and training throughput.
+
+    python benchmarks/maac_update.py [--quick] [--threads 2] [--rounds 30] [--buffer-size 1000000]
+
+One update round = sample a batch + critic update + policy updates + target update, on the paper's sizes:
+6 agents, our observation (50 numbers), 5 actions, batch 1024, hidden 128, 4 heads. Rows, measured in the same
+run on the same buffer:
+
+* ``loop (reference semantics)``: tests/maac/loop_reference.py, the reference implementation's structure
+  (per-agent networks, Python loops over agents and heads, sequential per-agent policy steps), float32;
+* ``batched float32``: ``maac_sb3.MAAC.update_round`` (the default);
+* ``batched bf16 autocast``: the same under ``MAAC(bf16=True)`` (AMX matmuls), an option;
+* the reference buffer's per-sample cost of standardising rewards over the whole filled buffer, which our
+  buffer replaces with running sums (reported, not part of any round above).
+
+Then training throughput under the paper's schedule (12 envs, 100-step episodes, 4 rounds per 100
+transitions, batch 1024, on ForagingSemiClustered-v0) and the projected wall time of the paper-scale run
+(35,000 episodes x 100 steps = 3.5M transitions = 140,000 rounds). FLOPs of a round are counted with
+``torch.utils.flop_counter``; the fraction of peak uses a large float32 matmul measured in the same run.
+Without ``--quick`` it also trains the small test world with float32 and with bf16 (same seeds) to see whether
+bf16 changes learning. Writes benchmarks/results/maac_update.{csv,md}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch as th
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))  # tests.maac.loop_reference
+
+RESULTS = ROOT / "benchmarks" / "results"
+PAPER_TRANSITIONS = 35_000 * 100
+PAPER_ROUNDS = PAPER_TRANSITIONS * 4 // 100
+
+
+def cpu_name() -> str:
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def fill_buffer(model, n_transitions: int, seed: int = 0) -> None:
+    """Random observations, actions and rewards straight into the replay arrays (no env time)."""
+    buf = model.replay_buffer
+    rng = np.random.default_rng(seed)
+    rows = min(buf.buffer_size, max(1, n_transitions // buf.n_envs))
+    for name in ("observations", "next_observations"):
+        arr = getattr(buf, name)
+        for start in range(0, rows, 50_000):  # chunks keep the temporary small
+            stop = min(rows, start + 50_000)
+            arr[start:stop] = rng.standard_normal(arr[start:stop].shape, dtype=np.float32)
+    buf.actions[:rows] = rng.integers(0, model.n_actions, buf.actions[:rows].shape)
+    buf.agent_rewards[:rows] = rng.standard_normal(buf.agent_rewards[:rows].shape, dtype=np.float32)
+    buf.rewards[:rows] = buf.agent_rewards[:rows].sum(-1)
+    buf.dones[:rows] = 0
+    r = buf.agent_rewards[:rows].astype(np.float64).reshape(-1, model.n_agents)
+    buf._reward_sum, buf._reward_sq_sum = r.sum(0), np.square(r).sum(0)
+    buf.pos, buf.full = rows % buf.buffer_size, rows == buf.buffer_size
+
+
+def median_ms(fn, rounds: int, warmup: int = 3) -> tuple[float, float]:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(rounds):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times) * 1e3, min(times) * 1e3
+
+
+def matmul_peak_gflops() -> float:
+    a, b = th.randn(2048, 2048), th.randn(2048, 2048)
+    ms, best = median_ms(lambda: a @ b, 20)
+    return 2 * 2048**3 / (best * 1e-3) / 1e9
+
+
+def make_model(buffer_size: int, bf16: bool = False):
+    from maac_sb3 import MAAC
+    from maac_sb3.common import ForagingVecEnv
+    env = ForagingVecEnv(12, "ForagingSemiClustered-v0", seed=0, max_steps=100)
+    model = MAAC("MlpPolicy", env, buffer_size=buffer_size, seed=0, bf16=bf16)
+    model._setup_learn(1, progress_bar=False)  # logger and env reset, no training
+    model.policy.set_training_mode(True)
+    return model
+
+
+def loop_round(loop, model):
+    """The per-agent-loop round on a sample of the same buffer (per-agent tensors, one-hot actions)."""
+    import torch.nn.functional as F
+
+    def run():
+        data = model.replay_buffer.sample(model.batch_size)
+        rewards = model.agent_rewards(data)  # same standardisation
+        n = model.n_agents
+        obs = [data.observations[:, i] for i in range(n)]
+        next_obs = [data.next_observations[:, i] for i in range(n)]
+        acs = [F.one_hot(data.actions[:, i], model.n_actions).float() for i in range(n)]
+        rews = [rewards[i].unsqueeze(1) for i in range(n)]
+        dones = [data.dones for _ in range(n)]
+        loop.update(obs, acs, rews, next_obs, dones)
+    return run
+
+
+def count_flops(model) -> float:
+    from torch.utils.flop_counter import FlopCounterMode
+    data = model.replay_buffer.sample(model.batch_size)
+    with FlopCounterMode(display=False) as counter:
+        model.update_round(data)
+    return counter.get_total_flops()
+
+
+def training_throughput(transitions: int, bf16: bool = False) -> dict:
+    """Transitions/s of ``MAAC.learn`` under the paper schedule, after the first updates started."""
+    from maac_sb3 import MAAC
+    from maac_sb3.common import ForagingVecEnv
+    env = ForagingVecEnv(12, "ForagingSemiClustered-v0", seed=0, max_steps=100)
+    model = MAAC("MlpPolicy", env, buffer_size=1_000_000, seed=0, bf16=bf16)
+    model.learn(1200)  # fills past learning_starts (1024) and runs the first updates
+    t0, n0, u0 = time.perf_counter(), model.num_timesteps, model._n_updates
+    model.learn(transitions, reset_num_timesteps=False)
+    seconds = time.perf_counter() - t0
+    rate = (model.num_timesteps - n0) / seconds
+    return {"transitions_per_s": rate, "rounds": model._n_updates - u0, "seconds": seconds,
+            "paper_hours": PAPER_TRANSITIONS / rate / 3600}
+
+
+def learning_check(bf16: bool, seeds=(0, 1)) -> float:
+    """Mean collected per 50-step episode on the small test world after 20k transitions (tests/maac)."""
+    from maac_sb3 import MAAC
+    from maac_sb3.common import ForagingVecEnv
+    from tests.maac.helpers import SMALL_ENV_ID, SMALL_WORLD, collected
+    scores = []
+    for seed in seeds:
+        env = ForagingVecEnv(8, SMALL_ENV_ID, seed=seed, **SMALL_WORLD)
+        model = MAAC("MlpPolicy", env, buffer_size=100_000, batch_size=256, learning_starts=512,
+                     steps_per_update=None, gradient_steps=1, train_freq=1, tau=0.01, seed=seed, bf16=bf16)
+        model.learn(20_000)
+        scores.append(collected(lambda o: model.predict(o, deterministic=True)[0], np.arange(1000, 1016)).mean())
+    return float(np.mean(scores))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="fewer rounds, small buffer, no learning check")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--rounds", type=int, default=30, help="timed rounds per row")
+    parser.add_argument("--buffer-size", type=int, default=1_000_000)
+    parser.add_argument("--train-transitions", type=int, default=20_000)
+    args = parser.parse_args()
+    if args.quick:
+        args.rounds, args.buffer_size, args.train_transitions = 10, 100_000, 4_000
+    th.set_num_threads(args.threads)
+    from tests.maac.loop_reference import LoopMAAC
+
+    peak = matmul_peak_gflops()
+    model = make_model(args.buffer_size)
+    fill_buffer(model, args.buffer_size)
+    flops = count_flops(model)
+    loop = LoopMAAC(model.n_agents, model.obs_dim, model.n_actions)
+    rows = []
+
+    def row(name, median, best, note=""):
+        rows.append({"row": name, "median_ms": round(median, 1), "min_ms": round(best, 1),
+                     "gflop_per_s": round(flops / (median * 1e-3) / 1e9, 1) if "round" in note else "",
+                     "fraction_of_peak": round(flops / (median * 1e-3) / 1e9 / peak, 2) if "round" in note else "",
+                     "note": note})
+        print(f"{name:34s} {median:8.1f} ms (min {best:.1f})  {note}")
+
+    print(f"torch {th.__version__}, {args.threads} threads, {cpu_name()}; matmul peak {peak:.0f} GFLOP/s; "
+          f"round = {flops / 1e9:.2f} GFLOP")
+    loop_ms = median_ms(loop_round(loop, model), args.rounds)
+    row("loop (reference semantics)", *loop_ms, "round, float32")
+    batched = median_ms(lambda: model.update_round(model.replay_buffer.sample(model.batch_size)), args.rounds)
+    row("batched float32 (default)", *batched, "round, float32")
+    model.bf16 = True
+    bf16 = median_ms(lambda: model.update_round(model.replay_buffer.sample(model.batch_size)), args.rounds)
+    row("batched bf16 autocast (option)", *bf16, "round, bf16 matmuls")
+    model.bf16 = False
+    sample = median_ms(lambda: model.replay_buffer.sample(model.batch_size), args.rounds)
+    row("  of which: sample (running sums)", *sample, "sample only")
+    rew = model.replay_buffer.agent_rewards[: model.replay_buffer.size()].reshape(-1, model.n_agents)
+    std = median_ms(lambda: (rew.mean(0), rew.std(0)), max(3, args.rounds // 3))
+    row("  reference: whole-buffer std", *std, f"per sample at {len(rew):,} transitions, not in our rounds")
+
+    print(f"\ntraining under the paper schedule ({args.train_transitions:,} transitions after warm-up) ...")
+    train = training_throughput(args.train_transitions)
+    print(f"  {train['transitions_per_s']:.0f} transitions/s, {train['rounds']} rounds in {train['seconds']:.1f} s "
+          f"-> paper-scale run ({PAPER_TRANSITIONS:,} transitions, {PAPER_ROUNDS:,} rounds): "
+          f"{train['paper_hours']:.2f} h")
+    loop_hours = PAPER_ROUNDS * loop_ms[0] / 1e3 / 3600
+    learning = {}
+    if not args.quick:
+        for flag in (False, True):
+            learning[flag] = learning_check(flag)
+            print(f"  learning check bf16={flag}: collected {learning[flag]:.2f} per 50-step episode (2 seeds)")
+
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    with open(RESULTS / "maac_update.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    command = "python benchmarks/maac_update.py" + (" --quick" if args.quick else "")
+    lines = [
+        "# MAAC update round: batched vs per-agent loop",
+        "",
+        f"`{command}` on {cpu_name()}, {args.threads} torch threads, torch {th.__version__}, no GPU; "
+        f"buffer of {args.buffer_size:,} transitions; batch 1024, 6 agents, obs 50, 5 actions, hidden 128, 4 heads.",
+        f"One round = {flops / 1e9:.2f} GFLOP (torch.utils.flop_counter); float32 matmul peak measured in the same "
+        f"run: {peak:.0f} GFLOP/s. Median of {args.rounds} rounds.",
+        "",
+        "| row | median ms | min ms | GFLOP/s | of peak | note |",
+        "|---|---:|---:|---:|---:|---|",
+        *[f"| {r['row'].strip()} | {r['median_ms']} | {r['min_ms']} | {r['gflop_per_s']} | {r['fraction_of_peak']} | "
+          f"{r['note']} |" for r in rows],
+        "",
+        f"Speed-up of the batched float32 round over the loop: **{loop_ms[0] / batched[0]:.1f}x** "
+        f"({batched[0]:.1f} ms vs {loop_ms[0]:.1f} ms); bf16 autocast: {loop_ms[0] / bf16[0]:.1f}x.",
+        "",
+        "## Training throughput under the paper schedule",
+        "",
+        f"`MAAC.learn` on `ForagingVecEnv(12, 'ForagingSemiClustered-v0', max_steps=100)` with the defaults "
+        f"(4 rounds per 100 transitions, batch 1024), timed over {args.train_transitions:,} transitions after "
+        f"the first 1,200: **{train['transitions_per_s']:.0f} transitions/s** ({train['rounds']} rounds in "
+        f"{train['seconds']:.1f} s).",
+        "",
+        f"Projected paper-scale run (35,000 episodes x 100 steps = {PAPER_TRANSITIONS:,} transitions, "
+        f"{PAPER_ROUNDS:,} rounds): **{train['paper_hours']:.2f} h** on this machine; the loop version's rounds "
+        f"alone would take {loop_hours:.2f} h.",
+    ]
+    if learning:
+        lines += ["", "## Does bf16 change learning?", "",
+                  "Small test world (tests/maac/helpers.py), 20,000 transitions, deterministic evaluation on 16 "
+                  "seeds, mean of training seeds 0 and 1: resources collected per 50-step episode "
+                  f"float32 **{learning[False]:.2f}**, bf16 **{learning[True]:.2f}**. bf16 stays off by default."]
+    (RESULTS / "maac_update.md").write_text("\n".join(lines) + "\n")
+    print(f"\nwrote {RESULTS / 'maac_update.csv'} and {RESULTS / 'maac_update.md'}")
+
+
+if __name__ == "__main__":
+    main()
