@@ -11,9 +11,9 @@
 * Storage: a file path (JournalFileBackend, the multi-process store on one machine), or an RDB URL
   (``sqlite:///ga.db``, ``postgresql://user:pw@host/db`` across machines). Every worker that opens the same
   storage and study name joins the study; each asks only for the trials still missing, so the study ends with
-  exactly the requested number of COMPLETE trials. A killed worker loses only the batch it was running: its
-  RUNNING trials are failed when a worker sees its process gone (same host) or its heartbeat older than
-  ``stale_after_s`` (other hosts), and the missing trials are run again.
+  exactly the requested number of COMPLETE trials, and each returns once the study has them all. A killed
+  worker loses only the batch it was running: its RUNNING trials are failed when a worker sees its process
+  gone (same host) or its heartbeat older than ``stale_after_s`` (other hosts), and they are run again.
 * TensorBoard (torch's SummaryWriter, not optuna-integration): each trial's fitness and parameters and the
   best so far, against the trial number.
 """
@@ -41,6 +41,8 @@ from .cpfa import BOUNDS, CPFA, CPFAParams
 from .evaluation import run_episodes
 
 WORKER_ATTR, HEARTBEAT_ATTR = "worker", "heartbeat"
+CLAIM_GRACE_S = 20.0  # a RUNNING trial without a worker label older than this is an orphan
+POLL_S = 2.0  # how often a worker that waits for the others' trials looks again
 DISTRIBUTIONS = {name: FloatDistribution(low, high) for name, (low, high, _) in BOUNDS.items()}
 
 
@@ -161,11 +163,14 @@ def fail_stale_trials(study: optuna.Study, worker: Worker, stale_after_s: float)
     """Fail RUNNING trials whose worker is gone; returns their numbers."""
     now, failed = time.time(), []
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        dead = worker.owns_dead(t.user_attrs.get(WORKER_ATTR))
-        if dead is None:
+        owner = t.user_attrs.get(WORKER_ATTR)
+        dead = worker.owns_dead(owner)
+        if dead is None and owner is None:
+            # asked for but never labelled: its worker died between ask and label (a matter of ms)
+            start = t.datetime_start.timestamp() if t.datetime_start is not None else now
+            dead = now - start > CLAIM_GRACE_S
+        elif dead is None:
             beat = t.user_attrs.get(HEARTBEAT_ATTR)
-            if beat is None and t.datetime_start is not None:
-                beat = t.datetime_start.timestamp()
             dead = beat is not None and now - float(beat) > stale_after_s
         if dead:
             try:
@@ -243,8 +248,11 @@ def tune(model: CPFA, n_trials: int, tb_log_name: str = "CPFA", stale_after_s: f
             fail_stale_trials(study, worker, stale_after_s)
             complete, running = _count(study)
             free = n_trials - complete - running
-            if free <= 0:
+            if complete >= n_trials:
                 break
+            if free <= 0:  # the rest is running elsewhere: wait for it, or for it to turn out stale
+                time.sleep(POLL_S)
+                continue
             trials = _claim(study, sampler, worker, min(free, ga.batch), n_trials)
             if trials:
                 _evaluate_batch(model, study, trials, log)
