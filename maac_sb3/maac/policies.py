@@ -2,7 +2,7 @@
 
 Every per-agent network of the reference implementation (shared/reference/maac.md §1.1-1.2) is kept as a
 separate set of weights, but the weights of all agents are stacked on a leading agent axis and applied with one
-batched matmul (``torch.baddbmm``), so there is no Python loop over agents or attention heads anywhere. Tensors
+batched matmul (``torch.bmm``), so there is no Python loop over agents or attention heads anywhere. Tensors
 inside the networks are agent-major: ``(n_agents, batch, features)``.
 
 Shapes used in the docstrings: N agents, B batch, D observation size, A actions per agent, H hidden units,
@@ -45,7 +45,8 @@ class AgentLinear(nn.Module):
         """``x`` (N, B, in) -> (N, B, out)."""
         if self.bias is None:
             return th.bmm(x, self.weight)
-        return th.baddbmm(self.bias, x, self.weight)
+        # bmm then an in-place broadcast add: baddbmm first copies the expanded bias into its output, slower
+        return th.bmm(x, self.weight).add_(self.bias)
 
 
 class BatchMoments(NamedTuple):
@@ -224,7 +225,8 @@ class AttentionCritic(nn.Module):
         attended = th.matmul(weights, values)  # (B, h, N_i, d)
         x = attended.permute(2, 0, 1, 3).reshape(n, b, h * d)  # heads side by side, head 0 first
         w1 = self.q_hidden.weight  # (N, 2H, H): rows [s_i | x_i]; two matmuls instead of a concatenation
-        hid = F.leaky_relu(th.baddbmm(th.baddbmm(self.q_hidden.bias, s, w1[:, :hidden]), x, w1[:, hidden:]), inplace=True)
+        hid = th.baddbmm(th.bmm(s, w1[:, :hidden]).add_(self.q_hidden.bias), x, w1[:, hidden:])
+        hid = F.leaky_relu(hid, inplace=True)
         all_q = self.q_out(hid)  # (N, B, A)
         q = (all_q * actions_onehot).sum(-1)
         return CriticOutput(q, all_q, weights, logit_sq)
