@@ -21,10 +21,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 from throughput import machine as cpu_and_python  # benchmarks/ is on sys.path when run as a script
 
 from maac_sb3.common import config_for
+from maac_sb3.common.evaluation import mean_ci
 from maac_sb3.scripted import CPFA, DDSA, run_episodes
 
 LAYOUTS = {"random": "ForagingRandom-v0", "semi_clustered": "ForagingSemiClustered-v0",
@@ -48,13 +48,6 @@ def controllers(config):
     yield "CPFA fh16", CPFA(config, params="fh16", seed=0)
     yield "CPFA iAnt set for this layout", CPFA(config, params="layout", seed=0)
     yield "random velocities", RandomVelocities(config, seed=0)
-
-
-def mean_ci(x: np.ndarray) -> tuple[float, float]:
-    """Mean and the half-width of its 95 % Student-t confidence interval."""
-    n = len(x)
-    half = stats.t.ppf(0.975, n - 1) * x.std(ddof=1) / np.sqrt(n) if n > 1 else float("nan")
-    return float(x.mean()), float(half)
 
 
 def sanity(n_episodes: int):

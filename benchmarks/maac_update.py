@@ -173,25 +173,25 @@ def main() -> None:
     loop = LoopMAAC(model.n_agents, model.obs_dim, model.n_actions)
     rows = []
 
-    def row(name, median, best, note=""):
+    def row(name, median, best, note="", is_round=False):
         rows.append({"row": name, "median_ms": round(median, 1), "min_ms": round(best, 1),
-                     "gflop_per_s": round(flops / (median * 1e-3) / 1e9, 1) if "round" in note else "",
-                     "fraction_of_peak": round(flops / (median * 1e-3) / 1e9 / peak, 2) if "round" in note else "",
+                     "gflop_per_s": round(flops / (median * 1e-3) / 1e9, 1) if is_round else "",
+                     "fraction_of_peak": round(flops / (median * 1e-3) / 1e9 / peak, 2) if is_round else "",
                      "note": note})
         print(f"{name:34s} {median:8.1f} ms (min {best:.1f})  {note}")
 
     print(f"torch {th.__version__}, {args.threads} threads, {cpu_name()}; matmul peak {peak:.0f} GFLOP/s; "
           f"round = {flops / 1e9:.2f} GFLOP")
     loop_ms = median_ms(loop_round(loop, model), args.rounds)
-    row("loop (reference semantics)", *loop_ms, "round, float32")
+    row("loop (reference semantics)", *loop_ms, "float32", is_round=True)
     batched = median_ms(lambda: model.update_round(model.replay_buffer.sample(model.batch_size)), args.rounds)
-    row("batched float32 (default)", *batched, "round, float32")
+    row("batched float32 (default)", *batched, "float32", is_round=True)
     model.bf16 = True
     bf16 = median_ms(lambda: model.update_round(model.replay_buffer.sample(model.batch_size)), args.rounds)
-    row("batched bf16 autocast (option)", *bf16, "round, bf16 matmuls")
+    row("batched bf16 autocast (option)", *bf16, "bf16 matmuls", is_round=True)
     model.bf16 = False
     sample = median_ms(lambda: model.replay_buffer.sample(model.batch_size), args.rounds)
-    row("  of which: sample (running sums)", *sample, "sample only")
+    row("  of which: sample (running sums)", *sample, "sample only, included in the rounds above")
     rew = model.replay_buffer.agent_rewards[: model.replay_buffer.size()].reshape(-1, model.n_agents)
     std = median_ms(lambda: (rew.mean(0), rew.std(0)), max(3, args.rounds // 3))
     row("  reference: whole-buffer std", *std, f"per sample at {len(rew):,} transitions, not in our rounds")

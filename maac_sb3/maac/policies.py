@@ -135,7 +135,9 @@ def sample_actions(logits: th.Tensor, deterministic: bool = False) -> PolicySamp
     The draw inverts the CDF at one uniform number per row: the same distribution as the reference's
     ``torch.multinomial`` (``categorical_sample``) at a tenth of its cost on CPU.
     """
-    log_probs = F.log_softmax(logits, dim=-1)
+    # log-softmax by hand: torch's kernel over a trailing axis of 5 is ~2x slower on CPU
+    shifted = logits - logits.detach().amax(-1, keepdim=True)
+    log_probs = shifted - shifted.exp().sum(-1, keepdim=True).log()
     probs = log_probs.exp()
     if deterministic:
         actions = logits.argmax(dim=-1)

@@ -3,7 +3,7 @@
 from .base import ParameterError, ScriptedController, ScriptedModelError
 from .cpfa import CPFA, PRESETS, CPFAParams, poisson_cdf
 from .ddsa import DDSA
-from .evaluation import EpisodeResults, run_episodes
+from ..common.evaluation import EpisodeResults, run_episodes
 
 __all__ = ["CPFA", "CPFAParams", "PRESETS", "DDSA", "ScriptedController", "ScriptedModelError", "ParameterError",
            "EpisodeResults", "run_episodes", "poisson_cdf"]

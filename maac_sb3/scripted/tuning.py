@@ -38,7 +38,7 @@ from optuna.trial import TrialState
 
 from .base import ParameterError, check_range
 from .cpfa import BOUNDS, CPFA, CPFAParams
-from .evaluation import run_episodes
+from ..common.evaluation import run_episodes
 
 WORKER_ATTR, HEARTBEAT_ATTR = "worker", "heartbeat"
 CLAIM_GRACE_S = 20.0  # a RUNNING trial without a worker label older than this is an orphan

@@ -1,0 +1,62 @@
+"""One callback that logs the foraging metrics to TensorBoard for every algorithm we ship.
+
+``ForagingMetricsCallback`` reads the info dicts of the training env as episodes end and records, averaged over
+the episodes that ended since the last dump:
+
+* ``foraging/collected``, ``foraging/collected_at_100`` ... (every ``metrics_interval`` steps),
+* ``foraging/agent_collisions``, ``foraging/block_collisions``, ``foraging/pickups``,
+* ``foraging/agent_<i>_return``: each agent's summed reward over the episode.
+
+It works on ``ForagingVecEnv`` (MAAC, the scripted controllers) and on the SuperSuit parameter-sharing view
+used by PPO, where each agent is its own VecEnv slot and every slot carries its world's info.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+METRICS = ("collected", "agent_collisions", "block_collisions", "pickups")
+
+
+def episode_metrics(info: dict) -> dict[str, float]:
+    """The ``foraging/*`` scalars of one finished episode's final info."""
+    out = {f"foraging/{key}": float(info[key]) for key in METRICS if key in info}
+    for step, n in sorted(info.get("collected_at", {}).items()):
+        out[f"foraging/collected_at_{step}"] = float(n)
+    return out
+
+
+class ForagingMetricsCallback(BaseCallback):
+    """Log the foraging metrics of finished training episodes (see the module docstring).
+
+    :param agents_per_world: how many consecutive VecEnv slots make one world (1 for the joint-observation
+        views; n_agents for SuperSuit's parameter-sharing view, where each world is logged once).
+    """
+
+    def __init__(self, agents_per_world: int = 1, verbose: int = 0):
+        super().__init__(verbose)
+        self.agents_per_world = agents_per_world
+        self._returns: np.ndarray | None = None
+
+    def _on_training_start(self) -> None:
+        self._returns = None
+
+    def _on_step(self) -> bool:
+        infos, dones = self.locals.get("infos", []), self.locals.get("dones", [])
+        if self._returns is None and infos:
+            n = len(np.atleast_1d(infos[0].get("agent_rewards", [0.0])))
+            self._returns = np.zeros((len(infos), n))
+        for i, info in enumerate(infos):
+            if "agent_rewards" in info:
+                self._returns[i] += np.atleast_1d(info["agent_rewards"])
+        for i in np.flatnonzero(dones):
+            if i % self.agents_per_world:
+                continue  # the same world seen from another agent's slot
+            info = infos[i]
+            for key, value in episode_metrics(info).items():
+                self.logger.record_mean(key, value)
+            for k, ret in enumerate(self._returns[i]):
+                self.logger.record_mean(f"foraging/agent_{k}_return", float(ret))
+            self._returns[i] = 0.0
+        return True
