@@ -124,6 +124,10 @@ class ScriptedController:
         self.wall_limit = float(self.config.wall_limit_m)
         self.seed = seed
         self._seeds = np.random.SeedSequence(seed)
+        self.num_timesteps = 0
+        self.tensorboard_log: str | None = getattr(self, "tensorboard_log", None)
+        self.verbose: int = getattr(self, "verbose", 0)
+        self._logger = None
 
     # --- state ---------------------------------------------------------------------------------------
     def initial_state(self, n_envs: int, seed: int | None = None):
@@ -166,6 +170,65 @@ class ScriptedController:
 
     def get_env(self):
         return self.env
+
+    def get_vec_normalize_env(self):
+        return None
+
+    @property
+    def logger(self):
+        """SB3's logger (callbacks record into it); stdout only until ``learn`` configures TensorBoard."""
+        if self._logger is None:
+            from stable_baselines3.common.logger import configure
+
+            self._logger = configure(None, ["stdout"] if self.verbose else [])
+        return self._logger
+
+    def learn(self, total_timesteps: int, callback=None, log_interval: int = 1, tb_log_name: str | None = None,
+              reset_num_timesteps: bool = True, progress_bar: bool = False):
+        """Run the controller for ``total_timesteps`` env transitions on its env, SB3-style.
+
+        Nothing is learned (DDSA has no parameters; CPFA overrides this with its genetic search): this is how
+        the training harness *runs* a fixed controller, so the same callbacks (foraging metrics, evaluation,
+        checkpoints, progress bar) and TensorBoard logs serve it as they serve a learning algorithm.
+        """
+        from stable_baselines3.common.callbacks import CallbackList, ConvertCallback, ProgressBarCallback
+        from stable_baselines3.common.utils import configure_logger
+
+        from ..common.vec_env import ForagingVecEnv
+
+        if self.env is None:
+            self.env = ForagingVecEnv(1, config=self.config, seed=self.seed)
+        env = self.env
+        if reset_num_timesteps:
+            self.num_timesteps = 0
+        self._logger = configure_logger(self.verbose, self.tensorboard_log, tb_log_name or self.algorithm,
+                                        reset_num_timesteps)
+        callbacks = callback if isinstance(callback, list) else [callback] if callback is not None else []
+        callbacks = [c if hasattr(c, "init_callback") else ConvertCallback(c) for c in callbacks]
+        if progress_bar:
+            callbacks.append(ProgressBarCallback())
+        callback = CallbackList(callbacks)
+        callback.init_callback(self)
+        total_timesteps = int(total_timesteps) + (0 if reset_num_timesteps else self.num_timesteps)
+        callback.on_training_start(locals(), globals())
+        callback.on_rollout_start()
+        obs, state, starts, episodes = env.reset(), None, np.ones(env.num_envs, bool), 0
+        while self.num_timesteps < total_timesteps:
+            actions, state = self.predict(obs, state=state, episode_start=starts)
+            obs, rewards, dones, infos = env.step(actions)
+            self.num_timesteps += env.num_envs
+            callback.update_locals(locals())
+            if not callback.on_step():
+                break
+            starts = dones
+            if dones.any():
+                episodes += int(dones.sum())
+                if log_interval and episodes % log_interval == 0:
+                    self.logger.record("time/episodes", episodes)
+                    self.logger.dump(self.num_timesteps)
+        callback.on_rollout_end()
+        callback.on_training_end()
+        return self
 
     def set_env(self, env) -> None:
         self._check_config(env_config(env))

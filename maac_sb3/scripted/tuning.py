@@ -200,9 +200,12 @@ class TrialLogger:
             run = get_latest_run_id(log_dir, name) + 1
             self.writer = SummaryWriter(os.path.join(log_dir, f"{name}_{run}"))
 
-    def trial(self, number: int, value: float, params: dict, generation: int, best: float) -> None:
+    def trial(self, number: int, value: float, params: dict, generation: int, best: float,
+              metrics: dict[str, float] | None = None) -> None:
         if self.writer is None:
             return
+        for k, v in (metrics or {}).items():  # the foraging/* tags every algorithm logs
+            self.writer.add_scalar(k, v, number)
         self.writer.add_scalar("ga/fitness", value, number)
         self.writer.add_scalar("ga/best_so_far", best, number)
         self.writer.add_scalar("ga/generation", generation, number)
@@ -307,12 +310,21 @@ def _evaluate_batch(model: CPFA, study: optuna.Study, claimed: list[tuple[optuna
 
     res = run_episodes(model, seeds, state=state, on_progress=heartbeat)
     per_trial = res.collected.reshape(len(trials), k)
+
+    def trial_metrics(i: int) -> dict[str, float]:
+        rows = slice(i * k, (i + 1) * k)
+        out = {f"foraging/collected_at_{c}": float(res.collected_at[rows, j].mean())
+               for j, c in enumerate(res.checkpoints)}
+        out.update({f"foraging/{name}": float(getattr(res, name)[rows].mean())
+                    for name in ("collected", "agent_collisions", "block_collisions", "pickups")})
+        return out
+
     for i, (t, g, collected) in enumerate(zip(trials, generations, per_trial)):
         value = float(collected.mean())
         t.set_user_attr("collected", [int(c) for c in collected])
         t.set_user_attr("seeds", [int(x) for x in seeds[i * k:(i + 1) * k]])
         study.tell(t, value)
-        log.trial(t.number, value, t.params, g, study.best_value)
+        log.trial(t.number, value, t.params, g, study.best_value, trial_metrics(i))
     if model.verbose >= 1:
         print(f"CPFA GA: generation {generations[0]}..{generations[-1]}, trials {trials[0].number}.."
               f"{trials[-1].number}: mean {per_trial.mean():.1f}, best so far {study.best_value:.1f}", flush=True)

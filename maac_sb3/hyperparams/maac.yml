@@ -1,0 +1,35 @@
+# MAAC hyperparameters for python -m maac_sb3.train --algo maac, keyed by env id (RL Zoo format).
+#
+# The paper's schedule with the reference implementation's defaults (shared/reference/maac.md §1.4-1.5):
+# 35,000 training episodes x 100 steps (3.5M transitions; 30,000 episodes for the blocks world), 12 envs,
+# 4 update rounds each time the transition count crosses a multiple of 100, batch 1024, lr 1e-3, tau 1e-3,
+# gamma 0.99, reward_scale 100. About 2.2 hours on 2 CPU cores (benchmarks/results/maac_update.md).
+#
+# A short budget: -n sets the transitions, e.g. a few minutes here:
+#   python -m maac_sb3.train --algo maac --env ForagingSemiClustered-v0 -n 40000 --eval-freq -1
+# Any key can be overridden from the command line: -params batch_size:256 tau:0.005
+# env_kwargs are merged with --env-kwargs (the command line wins); evaluation uses 1000-step episodes
+# (python -m maac_sb3.evaluate --max-steps 1000).
+default: &paper
+  n_timesteps: 3500000
+  policy: MlpPolicy
+  n_envs: 12
+  env_kwargs:
+    max_steps: 100           # the paper trains on 100-step episodes and tests on 1000
+  learning_rate: 0.001       # pi_lr
+  buffer_size: 1000000       # buffer_length
+  learning_starts: 1024      # updates begin once batch_size transitions are stored
+  batch_size: 1024
+  tau: 0.001
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 4          # num_updates
+  steps_per_update: 100      # 4 rounds per 100 transitions
+  reward_scale: 100.0        # alpha = 0.01
+
+ForagingRandom-v0: *paper
+ForagingSemiClustered-v0: *paper
+ForagingClustered-v0: *paper
+ForagingRandomBlocks-v0:
+  <<: *paper
+  n_timesteps: 3000000       # the paper: 30,000 episodes x 100 steps with 12 blocks

@@ -1,0 +1,103 @@
+"""``python -m maac_sb3.train``: RL Zoo's ``train`` for our algorithms and worlds.
+
+    python -m maac_sb3.train --algo maac --env ForagingSemiClustered-v0 [any rl_zoo3 train flag]
+
+Every flag of ``python -m rl_zoo3.train`` works (``-n``, ``--seed``, ``-tb``, ``--eval-freq``,
+``--eval-episodes``, ``--save-freq``, ``-params``, ``--env-kwargs``, ``-f``, ``-i``, ``-optimize``,
+``--n-trials``, ``--storage``, ``--study-name``, ...); logs and models land in the zoo's folder layout
+(``<log-folder>/<algo>/<env>_<n>/``). Ours on top: ``--algo maac|cpfa|ddsa|ppo``, the hyperparameters
+shipped in ``maac_sb3/hyperparams/<algo>.yml`` (unless ``--conf-file`` names another), ``--sampler
+nsgaii|cmaes|gp`` besides the zoo's, and ``--resume RUN_DIR``. docs/cli.md lists them all.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from importlib import resources
+
+from maac_sb3.zoo import (ALGORITHMS, EXTRA_SAMPLERS, ZOO_SAMPLERS, ForagingExperimentManager, HarnessError,
+                          check_env_id, register)
+
+DEFAULT_ENV = "ForagingSemiClustered-v0"
+
+
+def _value(argv: list[str], *flags: str) -> str | None:
+    for i, arg in enumerate(argv):
+        for flag in flags:
+            if arg == flag and i + 1 < len(argv):
+                return argv[i + 1]
+            if arg.startswith(flag + "="):
+                return arg.split("=", 1)[1]
+    return None
+
+
+def _drop(argv: list[str], flag: str) -> list[str]:
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg == flag:
+            skip = True
+        elif not arg.startswith(flag + "="):
+            out.append(arg)
+    return out
+
+
+def prepare_argv(argv: list[str]) -> tuple[list[str], str | None, str | None]:
+    """The zoo's argv plus what only we understand: (argv, extra sampler, resume dir)."""
+    algo = _value(argv, "--algo")
+    if algo is None:
+        argv = ["--algo", "maac", *argv]
+        algo = "maac"
+    if algo not in ALGORITHMS:
+        raise HarnessError(f"--algo {algo} is not one of ours; valid: {', '.join(ALGORITHMS)}")
+    env = _value(argv, "--env")
+    if env is None:
+        argv = [*argv, "--env", DEFAULT_ENV]
+        env = DEFAULT_ENV
+    check_env_id(env)
+    if _value(argv, "--conf-file", "-conf") is None:
+        conf = resources.files("maac_sb3") / "hyperparams" / f"{algo}.yml"
+        argv = [*argv, "--conf-file", str(conf)]
+    sampler = _value(argv, "--sampler")
+    extra = None
+    if sampler is not None and sampler not in ZOO_SAMPLERS:
+        if sampler not in EXTRA_SAMPLERS:
+            raise HarnessError(f"--sampler {sampler} is not allowed; valid: "
+                               f"{', '.join(ZOO_SAMPLERS + EXTRA_SAMPLERS)}")
+        argv, extra = [*_drop(argv, "--sampler"), "--sampler", "random"], sampler
+    resume = _value(argv, "--resume")
+    if resume is not None:
+        if not os.path.isdir(resume):
+            raise HarnessError(f"--resume {resume}: no such run folder")
+        argv = _drop(argv, "--resume")
+    return argv, extra, resume
+
+
+def main(argv: list[str] | None = None) -> None:
+    import rl_zoo3.train as zoo_train
+
+    import maac_sb3  # noqa: F401  (registers the env ids)
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__)
+    try:
+        argv, extra_sampler, resume = prepare_argv(argv)
+    except HarnessError as err:
+        raise SystemExit(f"maac_sb3.train: error: {err}") from None
+    register()
+    ForagingExperimentManager.extra_sampler = extra_sampler
+    ForagingExperimentManager.resume_dir = resume
+    zoo_train.ExperimentManager = ForagingExperimentManager  # train() looks the name up at call time
+    sys.argv = ["python -m maac_sb3.train", *argv]
+    try:
+        zoo_train.train()
+    except HarnessError as err:
+        raise SystemExit(f"maac_sb3.train: error: {err}") from None
+
+
+if __name__ == "__main__":
+    main()

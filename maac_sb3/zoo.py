@@ -1,0 +1,379 @@
+"""Our algorithms inside RL Zoo: registration, the env factory, samplers and the experiment manager.
+
+rl_zoo3 is reused, not rewritten (shared/reference/sb3_integration.md §2): ``register()`` adds ``maac``, ``cpfa``,
+``ddsa`` (and keeps the zoo's ``ppo``) to ``rl_zoo3.utils.ALGOS``, ``sample_maac_params`` to the zoo's samplers,
+and ``ForagingExperimentManager`` replaces the zoo's ExperimentManager where our worlds need something else:
+
+* envs: MAAC, CPFA and DDSA run on the batched ``ForagingVecEnv`` (the scripted ones in velocity mode); PPO is
+  SB3 PPO with parameter sharing through SuperSuit on the PettingZoo view, with time-limit truncation marked;
+  everything under ``VecMonitor``;
+* callbacks: ``ForagingMetricsCallback`` for every algorithm; checkpoints keep the replay buffer;
+* hyperparameters: an unknown YAML key names the algorithm's valid arguments; ``--env-kwargs`` is merged into
+  the YAML's ``env_kwargs`` instead of replacing it; ``--storage``/``--study-name`` go to CPFA's GA;
+* samplers: ``--sampler nsgaii | cmaes | gp`` beside the zoo's random/tpe/auto (pitfall P4);
+* ``--resume RUN_DIR``: continue a killed run from its last checkpoint and replay buffer, to its budget.
+"""
+
+from __future__ import annotations
+
+import glob
+import inspect
+import os
+import re
+from typing import Any
+
+import numpy as np
+import optuna
+import rl_zoo3.hyperparams_opt as zoo_hpo
+import rl_zoo3.utils as zoo_utils
+from rl_zoo3.exp_manager import ExperimentManager
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
+
+from maac_sb3.common.callbacks import ForagingMetricsCallback
+from maac_sb3.common.vec_env import ForagingVecEnv, config_for
+from maac_sb3.maac import MAAC
+from maac_sb3.scripted import CPFA, DDSA
+from mpe_foraging import ENV_IDS
+
+ALGORITHMS = ("maac", "cpfa", "ddsa", "ppo")
+SCRIPTED = ("cpfa", "ddsa")
+ZOO_SAMPLERS = ("random", "tpe", "auto")
+EXTRA_SAMPLERS = ("nsgaii", "cmaes", "gp")
+# keys the zoo consumes itself before the rest reaches the algorithm's constructor
+ZOO_KEYS = {"n_timesteps", "n_envs", "policy", "normalize", "env_kwargs", "env_wrapper", "vec_env_wrapper",
+            "callback", "frame_stack", "monitor_kwargs", "noise_type", "noise_std", "normalize_kwargs"}
+
+
+class HarnessError(ValueError):
+    """A bad flag, env id, YAML key or env kwarg; the message names it and lists what is allowed."""
+
+
+# --- the scripted controllers as zoo algorithms ---------------------------------------------------------
+class _ZooScripted:
+    """Constructor and ``load`` with the zoo's keywords (``policy``, ``device``, ``tensorboard_log`` ...)."""
+
+    _base: type
+
+    def __init__(self, policy=None, env=None, device="auto", tensorboard_log=None, verbose=0, seed=None,
+                 **kwargs):
+        if "tensorboard_log" in inspect.signature(super().__init__).parameters:
+            kwargs.update(tensorboard_log=tensorboard_log, verbose=verbose)
+        super().__init__(env, seed=seed, **kwargs)
+        self.tensorboard_log, self.verbose = tensorboard_log, verbose
+
+    @classmethod
+    def load(cls, path, env=None, device="auto", seed=None, tensorboard_log=None, verbose=0, **kwargs):
+        for zoo_only in ("policy", "policy_kwargs"):
+            kwargs.pop(zoo_only, None)
+        model = cls._base.load(path, env=env, **kwargs)
+        model.__class__ = cls
+        model.tensorboard_log, model.verbose = tensorboard_log, verbose
+        return model
+
+
+class ZooCPFA(_ZooScripted, CPFA):
+    _base = CPFA
+
+
+class ZooDDSA(_ZooScripted, DDSA):
+    _base = DDSA
+
+
+ZOO_CLASSES = {"maac": MAAC, "cpfa": ZooCPFA, "ddsa": ZooDDSA, "ppo": PPO}
+MODEL_CLASSES = {"maac": MAAC, "cpfa": CPFA, "ddsa": DDSA, "ppo": PPO}
+
+
+# --- PPO's parameter-sharing view ----------------------------------------------------------------------
+class MarkTimeLimits(VecEnvWrapper):
+    """SuperSuit's SB3 wrapper never sets ``TimeLimit.truncated`` (pitfall P7): mark every agent slot whose
+    world hit ``max_steps`` with resources left, so PPO bootstraps there instead of treating it as an end."""
+
+    def __init__(self, venv: VecEnv, max_steps: int, n_resources: int):
+        super().__init__(venv)
+        self.max_steps, self.n_resources = max_steps, n_resources
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for i in np.flatnonzero(dones):
+            info = infos[i]
+            info["TimeLimit.truncated"] = bool(info.get("step", 0) >= self.max_steps
+                                               and info.get("collected", 0) < self.n_resources)
+        return obs, rewards, dones.astype(bool), infos
+
+
+def ppo_venv(env_id: str, n_envs: int, seed: int | None = None, **env_kwargs) -> VecEnv:
+    """``n_envs`` foraging worlds as ``n_envs * n_agents`` parameter-sharing PPO slots (SuperSuit)."""
+    import supersuit as ss
+
+    from mpe_foraging.parallel_env import ForagingParallelEnv
+
+    config = config_for(env_id, **env_kwargs)
+    if config.action_mode != "discrete":
+        raise HarnessError(f"env kwarg action_mode={config.action_mode!r} is not allowed for ppo: it needs "
+                           "'discrete' actions")
+    par_env = ForagingParallelEnv(config=config)
+    venv = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(par_env), n_envs, num_cpus=0,
+                                 base_class="stable_baselines3")
+    if seed is not None:
+        venv.seed(seed)
+    venv = MarkTimeLimits(venv, config.max_steps, config.n_resources)
+    venv.config = config  # for the harness (not the policy)
+    return venv
+
+
+class SharedPolicy:
+    """A parameter-sharing PPO model driven like a joint-action model: ``predict`` takes ``(B, N, D)``
+    observations and returns ``(B, N)`` actions, so the evaluation harness runs it on ``ForagingVecEnv``."""
+
+    def __init__(self, model: PPO):
+        self.model = model
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        obs = np.asarray(observation)
+        flat, _ = self.model.predict(obs.reshape(-1, obs.shape[-1]), deterministic=deterministic)
+        return np.asarray(flat).reshape(obs.shape[:-1]), state
+
+
+# --- env factory -------------------------------------------------------------------------------------
+def check_env_id(env_id: str) -> str:
+    name = env_id.split(":", 1)[-1]
+    if name not in ENV_IDS:
+        raise HarnessError(f"--env {env_id} is not one of our worlds; valid ids: {', '.join(ENV_IDS)}")
+    return name
+
+
+def harness_env_kwargs(algo: str, env_kwargs: dict | None) -> dict:
+    """The env kwargs an algorithm runs with: the scripted controllers command velocities."""
+    kwargs = dict(env_kwargs or {})
+    if algo in SCRIPTED:
+        if kwargs.get("action_mode", "velocity") != "velocity":
+            raise HarnessError(f"env kwarg action_mode={kwargs['action_mode']!r} is not allowed for {algo}: it "
+                               "commands velocities ('velocity')")
+        kwargs["action_mode"] = "velocity"
+    return kwargs
+
+
+def make_venv(algo: str, env_id: str, n_envs: int, seed: int | None = None, env_kwargs: dict | None = None,
+              monitor_file: str | None = None) -> VecEnv:
+    """The training/evaluation VecEnv of ``algo`` on ``env_id``, under VecMonitor."""
+    kwargs = harness_env_kwargs(algo, env_kwargs)
+    if algo == "ppo":
+        venv = ppo_venv(env_id, n_envs, seed, **kwargs)
+    else:
+        venv = ForagingVecEnv(n_envs, env_id, seed=seed, **kwargs)
+    monitored = VecMonitor(venv, filename=monitor_file)
+    monitored.config = venv.config
+    return monitored
+
+
+# --- hyperparameter search -----------------------------------------------------------------------------
+def sample_maac_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
+    """The zoo sampler for ``-optimize --algo maac``: the knobs the reference exposes."""
+    return {
+        "learning_rate": trial.suggest_float("learning_rate", 1e-4, 3e-3, log=True),
+        "critic_learning_rate": trial.suggest_float("critic_learning_rate", 1e-4, 3e-3, log=True),
+        "tau": trial.suggest_float("tau", 1e-4, 2e-2, log=True),
+        "gamma": trial.suggest_categorical("gamma", [0.95, 0.98, 0.99, 0.995]),
+        "reward_scale": trial.suggest_float("reward_scale", 10.0, 300.0, log=True),
+        "batch_size": trial.suggest_categorical("batch_size", [256, 512, 1024]),
+        "gradient_steps": trial.suggest_categorical("gradient_steps", [1, 2, 4, 8]),
+    }
+
+
+def convert_maac_params(params: dict[str, Any]) -> dict[str, Any]:
+    """A study's trial parameters as MAAC keywords (``--trial-id``): the names are the same."""
+    return dict(params)
+
+
+def create_sampler(method: str, seed: int | None, n_startup_trials: int = 10) -> optuna.samplers.BaseSampler:
+    if method == "nsgaii":
+        return optuna.samplers.NSGAIISampler(seed=seed)
+    if method == "cmaes":
+        return optuna.samplers.CmaEsSampler(seed=seed, n_startup_trials=n_startup_trials, restart_strategy=None)
+    if method == "gp":
+        return optuna.samplers.GPSampler(seed=seed, n_startup_trials=n_startup_trials)
+    raise HarnessError(f"--sampler {method} is not allowed; valid: {', '.join(ZOO_SAMPLERS + EXTRA_SAMPLERS)}")
+
+
+def register() -> None:
+    """Put our algorithms and samplers into rl_zoo3's dicts (the same objects train/enjoy look up)."""
+    zoo_utils.ALGOS.update(maac=MAAC, cpfa=ZooCPFA, ddsa=ZooDDSA, ppo=PPO)
+    zoo_hpo.HYPERPARAMS_SAMPLER["maac"] = sample_maac_params
+    zoo_hpo.HYPERPARAMS_CONVERTER["maac"] = convert_maac_params
+
+
+def constructor_arguments(algo: str) -> set[str]:
+    """Keyword arguments the algorithm's constructor accepts (through its class hierarchy)."""
+    names: set[str] = set()
+    for klass in MODEL_CLASSES[algo].__mro__:
+        init = klass.__dict__.get("__init__")
+        if init is None:
+            continue
+        params = inspect.signature(init).parameters.values()
+        names |= {p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+        if not any(p.kind == p.VAR_KEYWORD for p in params):
+            break
+    return names - {"self", "env", "_init_setup_model"}
+
+
+def latest_checkpoint(run_dir: str) -> tuple[str, str | None]:
+    """The newest ``rl_model_<steps>_steps.zip`` of a run folder and its replay buffer (or None)."""
+    found = [(int(m.group(1)), p) for p in glob.glob(os.path.join(run_dir, "rl_model_*_steps.zip"))
+             if (m := re.search(r"rl_model_(\d+)_steps\.zip$", p))]
+    if not found:
+        raise HarnessError(f"--resume {run_dir}: no checkpoint rl_model_<steps>_steps.zip there (train with "
+                           "--save-freq N to write them)")
+    steps, path = max(found)
+    buffer = os.path.join(run_dir, f"rl_model_replay_buffer_{steps}_steps.pkl")
+    return path, buffer if os.path.exists(buffer) else None
+
+
+class ForagingExperimentManager(ExperimentManager):
+    """rl_zoo3's ExperimentManager with our envs, callbacks, checks, samplers and resume (module docstring)."""
+
+    extra_sampler: str | None = None  # set by maac_sb3.train when --sampler names one the zoo lacks
+    resume_dir: str | None = None  # set by maac_sb3.train for --resume
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.env_id = check_env_id(self.env_name.gym_id)
+        if self.resume_dir is not None:
+            self.trained_agent, self._resume_buffer = latest_checkpoint(self.resume_dir)
+            self.continue_training = True
+            self.save_path = self.resume_dir.rstrip("/")
+            self.params_path = os.path.join(self.save_path, self.env_name)
+
+    # --- hyperparameters ---------------------------------------------------------------------------
+    def read_hyperparameters(self):
+        cli_env_kwargs = dict(self.env_kwargs)
+        self.env_kwargs = {}  # merge below instead of the zoo's wholesale replacement
+        hyperparams, saved = super().read_hyperparameters()
+        merged = {**(hyperparams.get("env_kwargs") or {}), **cli_env_kwargs}
+        hyperparams["env_kwargs"] = saved["env_kwargs"] = merged
+        if self._eval_env_kwargs_args is None:
+            self.eval_env_kwargs = merged
+        unknown = sorted(set(hyperparams) - ZOO_KEYS - constructor_arguments(self.algo))
+        if unknown:
+            valid = sorted(constructor_arguments(self.algo) | ZOO_KEYS)
+            raise HarnessError(f"hyperparameter {unknown[0]!r} (from {self.config} or -params) is not a "
+                               f"{self.algo} argument; valid keys: {', '.join(valid)}")
+        config_for(self.env_id, **harness_env_kwargs(self.algo, merged))  # bad env kwargs fail here, named
+        if self.algo == "cpfa" and self.storage is not None and not self.optimize_hyperparameters:
+            hyperparams["storage"] = self.storage  # the GA's study (resumable, shareable)
+            if self.study_name is not None:
+                hyperparams["study_name"] = self.study_name
+        return hyperparams, saved
+
+    # --- envs and callbacks --------------------------------------------------------------------------
+    def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
+        log_dir = None if eval_env or no_log else self.save_path
+        monitor = os.path.join(log_dir, "monitor.csv") if log_dir else None
+        kwargs = self.eval_env_kwargs if eval_env else self.env_kwargs
+        seed = None if self.seed is None else self.seed + (10_000 if eval_env else 0)
+        return make_venv(self.algo, self.env_id, n_envs, seed, kwargs, monitor)
+
+    def create_callbacks(self):
+        super().create_callbacks()
+        agents = config_for(self.env_id, **harness_env_kwargs(self.algo, self.env_kwargs)).n_agents
+        for i, cb in enumerate(self.callbacks):  # checkpoints keep the replay buffer, so a resume loses nothing
+            if isinstance(cb, CheckpointCallback) and self.algo == "maac":
+                self.callbacks[i] = CheckpointCallback(save_freq=cb.save_freq, save_path=cb.save_path,
+                                                       name_prefix=cb.name_prefix, save_replay_buffer=True,
+                                                       verbose=cb.verbose)
+        self.callbacks.append(ForagingMetricsCallback(agents_per_world=agents if self.algo == "ppo" else 1))
+
+    def _create_sampler(self, sampler_method: str):
+        if self.extra_sampler is not None:
+            return create_sampler(self.extra_sampler, self.seed, self.n_startup_trials)
+        return super()._create_sampler(sampler_method)
+
+    # --- continue / resume ---------------------------------------------------------------------------
+    def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv):
+        if self.algo in SCRIPTED or self.resume_dir is None:
+            hyperparams.setdefault("policy", None)
+            return super()._load_pretrained_agent(hyperparams, env)
+        hyperparams = {k: v for k, v in hyperparams.items() if k not in ("policy", "policy_kwargs")}
+        model = zoo_utils.ALGOS[self.algo].load(self.trained_agent, env=env, seed=self.seed,
+                                                 tensorboard_log=self.tensorboard_log, verbose=self.verbose,
+                                                 device=self.device, **hyperparams)
+        if self._resume_buffer is not None and hasattr(model, "load_replay_buffer"):
+            print(f"Loading replay buffer {self._resume_buffer}")
+            model.load_replay_buffer(self._resume_buffer)
+        return model
+
+    def learn(self, model) -> None:
+        if self.resume_dir is None or not self.continue_training:
+            return super().learn(model)
+        remaining = self.n_timesteps - model.num_timesteps
+        print(f"Resuming at {model.num_timesteps} of {self.n_timesteps} timesteps: {max(remaining, 0)} to go")
+        if remaining <= 0:
+            return None
+        callbacks = self.callbacks
+        try:
+            model.learn(remaining, callback=callbacks, reset_num_timesteps=False,
+                        **({"log_interval": self.log_interval} if self.log_interval > -1 else {}))
+        except KeyboardInterrupt:
+            pass
+        finally:
+            if callbacks:
+                callbacks[0].on_training_end()
+            model.env.close()
+        return None
+
+
+# --- finding and loading a trained model (evaluate, enjoy) ------------------------------------------------
+def find_model(algo: str, folder: str, env_id: str, exp_id: int = 0, load_best: bool = False,
+               load_checkpoint: str | None = None, load_last_checkpoint: bool = False,
+               model_path: str | None = None) -> tuple[str, str]:
+    """``(model_path, run_dir)`` of a run in the zoo's layout ``<folder>/<algo>/<env>_<exp_id>/`` (exp_id 0:
+    the latest), or of an explicit ``model_path``."""
+    if model_path is not None:
+        if not os.path.isfile(model_path):
+            raise HarnessError(f"--model {model_path}: no such file")
+        return model_path, os.path.dirname(os.path.abspath(model_path))
+    from rl_zoo3.utils import get_latest_run_id
+
+    algo_dir = os.path.join(folder, algo)
+    if exp_id == 0:
+        exp_id = get_latest_run_id(algo_dir, env_id)
+    run_dir = os.path.join(algo_dir, f"{env_id}_{exp_id}")
+    if exp_id <= 0 or not os.path.isdir(run_dir):
+        raise HarnessError(f"no {algo} run for {env_id} in {algo_dir} (looked for {env_id}_<n>/); train one with "
+                           f"python -m maac_sb3.train --algo {algo} --env {env_id} -f {folder}")
+    if load_best:
+        path = os.path.join(run_dir, "best_model.zip")
+    elif load_checkpoint is not None:
+        path = os.path.join(run_dir, f"rl_model_{load_checkpoint}_steps.zip")
+    elif load_last_checkpoint:
+        path = latest_checkpoint(run_dir)[0]
+    else:
+        path = os.path.join(run_dir, f"{env_id}.zip")
+    if not os.path.isfile(path):
+        raise HarnessError(f"{path}: no such model file in the run folder {run_dir}")
+    return path, run_dir
+
+
+def trained_env_kwargs(run_dir: str, env_id: str) -> dict:
+    """The env kwargs a zoo run trained with (its saved ``config.yml``), or {}."""
+    import yaml
+
+    path = os.path.join(run_dir, env_id, "config.yml")
+    if not os.path.isfile(path):
+        return {}
+    with open(path) as f:
+        saved = yaml.load(f, Loader=yaml.UnsafeLoader)  # our own file: an OrderedDict the zoo wrote
+    return dict(saved.get("env_kwargs") or {})
+
+
+def load_for_predict(algo: str, path: str):
+    """A loaded model whose ``predict`` takes joint (B, N, D) observations (PPO's is wrapped)."""
+    if algo not in MODEL_CLASSES:
+        raise HarnessError(f"--algo {algo} is not one of ours; valid: {', '.join(ALGORITHMS)}")
+    model = MODEL_CLASSES[algo].load(path, device="cpu") if algo in ("maac", "ppo") else \
+        MODEL_CLASSES[algo].load(path)
+    return SharedPolicy(model) if algo == "ppo" else model
