@@ -31,7 +31,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
-from maac_sb3.common.callbacks import ForagingMetricsCallback
+from maac_sb3.common.callbacks import AtomicCheckpointCallback, ForagingMetricsCallback
 from maac_sb3.common.vec_env import ForagingVecEnv, config_for
 from maac_sb3.maac import MAAC
 from maac_sb3.scripted import CPFA, DDSA
@@ -93,9 +93,19 @@ class MarkTimeLimits(VecEnvWrapper):
     def __init__(self, venv: VecEnv, max_steps: int, n_resources: int):
         super().__init__(venv)
         self.max_steps, self.n_resources = max_steps, n_resources
+        self._seed: int | None = None
+
+    def seed(self, seed: int | None = None):
+        """SuperSuit's SB3 wrapper cannot seed; its inner ConcatVecEnv seeds world i with seed + i at reset."""
+        self._seed = seed
+        return [None if seed is None else seed + i for i in range(self.num_envs)]
 
     def reset(self):
-        return self.venv.reset()
+        if self._seed is None:
+            return self.venv.reset()
+        obs, self.venv.reset_infos = self.venv.venv.reset(seed=self._seed)
+        self._seed = None
+        return obs
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
@@ -106,22 +116,33 @@ class MarkTimeLimits(VecEnvWrapper):
         return obs, rewards, dones.astype(bool), infos
 
 
+def _terminal_infos_parallel_env():
+    from mpe_foraging.parallel_env import ForagingParallelEnv
+
+    class TerminalInfosParallelEnv(ForagingParallelEnv):
+        """SuperSuit merges the reset infos over the finished step's (``{**info, **reset_info}``), which would
+        replace the episode's final metrics with the new episode's zeros: reset with empty infos instead."""
+
+        def reset(self, seed=None, options=None):
+            obs, _ = super().reset(seed=seed, options=options)
+            return obs, {a: {} for a in self.agents}
+
+    return TerminalInfosParallelEnv
+
+
 def ppo_venv(env_id: str, n_envs: int, seed: int | None = None, **env_kwargs) -> VecEnv:
     """``n_envs`` foraging worlds as ``n_envs * n_agents`` parameter-sharing PPO slots (SuperSuit)."""
     import supersuit as ss
-
-    from mpe_foraging.parallel_env import ForagingParallelEnv
 
     config = config_for(env_id, **env_kwargs)
     if config.action_mode != "discrete":
         raise HarnessError(f"env kwarg action_mode={config.action_mode!r} is not allowed for ppo: it needs "
                            "'discrete' actions")
-    par_env = ForagingParallelEnv(config=config)
+    par_env = _terminal_infos_parallel_env()(config=config)
     venv = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(par_env), n_envs, num_cpus=0,
                                  base_class="stable_baselines3")
-    if seed is not None:
-        venv.seed(seed)
     venv = MarkTimeLimits(venv, config.max_steps, config.n_resources)
+    venv.seed(seed)
     venv.config = config  # for the harness (not the policy)
     return venv
 
@@ -280,11 +301,11 @@ class ForagingExperimentManager(ExperimentManager):
     def create_callbacks(self):
         super().create_callbacks()
         agents = config_for(self.env_id, **harness_env_kwargs(self.algo, self.env_kwargs)).n_agents
-        for i, cb in enumerate(self.callbacks):  # checkpoints keep the replay buffer, so a resume loses nothing
-            if isinstance(cb, CheckpointCallback) and self.algo == "maac":
-                self.callbacks[i] = CheckpointCallback(save_freq=cb.save_freq, save_path=cb.save_path,
-                                                       name_prefix=cb.name_prefix, save_replay_buffer=True,
-                                                       verbose=cb.verbose)
+        for i, cb in enumerate(self.callbacks):  # whole files, with the replay buffer: a resume loses nothing
+            if isinstance(cb, CheckpointCallback):
+                self.callbacks[i] = AtomicCheckpointCallback(save_freq=cb.save_freq, save_path=cb.save_path,
+                                                             name_prefix=cb.name_prefix, verbose=cb.verbose,
+                                                             save_replay_buffer=self.algo == "maac")
         self.callbacks.append(ForagingMetricsCallback(agents_per_world=agents if self.algo == "ppo" else 1))
 
     def _create_sampler(self, sampler_method: str):

@@ -13,8 +13,10 @@ used by PPO, where each agent is its own VecEnv slot and every slot carries its 
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
 METRICS = ("collected", "agent_collisions", "block_collisions", "pickups")
 
@@ -59,4 +61,31 @@ class ForagingMetricsCallback(BaseCallback):
             for k, ret in enumerate(self._returns[i]):
                 self.logger.record_mean(f"foraging/agent_{k}_return", float(ret))
             self._returns[i] = 0.0
+        return True
+
+
+class AtomicCheckpointCallback(CheckpointCallback):
+    """``CheckpointCallback`` whose files appear whole or not at all: each is written under a ``.part`` name
+    and renamed, the replay buffer before the model, so a run killed mid-write still has a complete newest
+    checkpoint (the one before) and a model zip is only ever beside a complete buffer. Same arguments and
+    file names as SB3's (``rl_model_<steps>_steps.zip``, ``rl_model_replay_buffer_<steps>_steps.pkl``)."""
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq != 0:
+            return True
+        buffer = getattr(self.model, "replay_buffer", None)
+        if self.save_replay_buffer and buffer is not None:
+            path = self._checkpoint_path("replay_buffer_", extension="pkl")
+            self.model.save_replay_buffer(path + ".part")
+            os.replace(path + ".part", path)
+        vec_normalize = self.model.get_vec_normalize_env() if self.save_vecnormalize else None
+        if vec_normalize is not None:
+            path = self._checkpoint_path("vecnormalize_", extension="pkl")
+            vec_normalize.save(path + ".part")
+            os.replace(path + ".part", path)
+        path = self._checkpoint_path(extension="zip")
+        self.model.save(path + ".part")
+        os.replace(path + ".part", path)
+        if self.verbose >= 1:
+            print(f"Saving model checkpoint to {path}")
         return True

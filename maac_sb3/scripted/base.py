@@ -251,7 +251,7 @@ class ScriptedController:
         from .. import __version__
 
         path = Path(path)
-        if path.suffix != ".zip":
+        if path.suffix not in (".zip", ".part"):  # .part: a checkpoint written before its rename
             path = path.with_suffix(path.suffix + ".zip") if path.suffix else path.with_suffix(".zip")
         payload = {
             "format": FORMAT_NAME,

@@ -1,0 +1,45 @@
+"""ForagingMetricsCallback logs the same foraging/* tags for every algorithm."""
+
+import glob
+
+import pytest
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+from maac_sb3.common.callbacks import ForagingMetricsCallback
+from maac_sb3.zoo import make_venv, ZOO_CLASSES
+
+EXPECTED = {"foraging/collected", "foraging/collected_at_50", "foraging/agent_collisions",
+            "foraging/block_collisions", "foraging/agent_0_return", "foraging/agent_5_return"}
+
+
+def tags(folder) -> set[str]:
+    (run,) = glob.glob(f"{folder}/*_1")
+    acc = EventAccumulator(run)
+    acc.Reload()
+    return set(acc.Tags()["scalars"])
+
+
+@pytest.mark.parametrize("algo, kwargs, steps", [
+    ("maac", dict(batch_size=32, learning_starts=32, buffer_size=2000), 400),
+    ("ppo", dict(n_steps=50, batch_size=100, n_epochs=1), 1200),
+    ("ddsa", {}, 200),
+])
+def test_foraging_metrics_reach_tensorboard(tmp_path, algo, kwargs, steps):
+    n_envs = 2 if algo != "ddsa" else 1
+    env = make_venv(algo, "ForagingSemiClustered-v0", n_envs, seed=0,
+                    env_kwargs=dict(max_steps=100, metrics_interval=50))
+    model = ZOO_CLASSES[algo]("MlpPolicy", env, tensorboard_log=str(tmp_path), **kwargs)
+    agents = 6 if algo == "ppo" else 1
+    model.learn(steps, callback=ForagingMetricsCallback(agents_per_world=agents), log_interval=1)
+    assert EXPECTED <= tags(tmp_path), sorted(tags(tmp_path))
+
+
+def test_ppo_view_marks_time_limits_and_keeps_the_final_metrics():
+    import numpy as np
+    env = make_venv("ppo", "ForagingSemiClustered-v0", 2, seed=0, env_kwargs=dict(max_steps=30))
+    assert env.num_envs == 12 and env.observation_space.shape == (50,)
+    env.reset()
+    for _ in range(30):
+        _, _, dones, infos = env.step(np.random.default_rng(0).integers(0, 5, 12))
+    assert dones.all()
+    assert all(i["TimeLimit.truncated"] and i["step"] == 30 and "terminal_observation" in i for i in infos)

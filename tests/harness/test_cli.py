@@ -1,0 +1,123 @@
+"""The CLIs as users run them: subprocesses with tiny budgets."""
+
+import glob
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ENV = "ForagingSemiClustered-v0"
+SMALL = ["--env-kwargs", "max_steps:50"]
+# tiny budgets per algorithm: a few hundred steps, small batches
+TINY = {
+    "maac": ["-n", "600", "-params", "batch_size:64", "learning_starts:64", "buffer_size:5000", "n_envs:4"],
+    "ppo": ["-n", "1200", "-params", "n_envs:1", "n_steps:100", "batch_size:100", "n_epochs:1"],
+    "ddsa": ["-n", "600"],
+    "cpfa": ["-n", "1200", "-params", "population_size:4", "n_eval_episodes:2"],
+}
+
+
+def run(module: str, *args: str, timeout: float = 300, check: bool = True) -> subprocess.CompletedProcess:
+    proc = subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=timeout,
+                          env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    if check and proc.returncode != 0:
+        raise AssertionError(f"{module} {' '.join(args)} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n"
+                             f"{proc.stderr[-3000:]}")
+    return proc
+
+
+@pytest.mark.parametrize("algo", ["maac", "ppo", "ddsa", "cpfa"])
+def test_cli_every_algo_trains_saves_evaluates_and_continues(tmp_path, algo):
+    logs = str(tmp_path / "logs")
+    run("maac_sb3.train", "--algo", algo, "--env", ENV, "-f", logs, "--eval-freq", "-1", "--save-freq", "300",
+        "--seed", "0", *SMALL, *TINY[algo])
+    run_dir = Path(logs) / algo / f"{ENV}_1"
+    assert (run_dir / f"{ENV}.zip").exists()
+    assert (run_dir / ENV / "config.yml").exists() and (run_dir / ENV / "command.txt").exists()
+    out = run("maac_sb3.evaluate", "--algo", algo, "-f", logs, "--env", ENV, "--episodes", "2", "--max-steps", "100",
+              "--no-progress").stdout
+    assert "| step |" in out and "agent-agent collisions" in out
+    data = json.loads(next(run_dir.glob("evaluation_*.json")).read_text())
+    collected = np.array(data["episodes"][algo]["collected_at"])
+    assert collected.shape == (2, 1) and np.all(collected <= np.array(data["episodes"][algo]["ceiling_at"]))
+    assert next(run_dir.glob("evaluation_*.csv")).read_text().startswith("model,metric,step,mean,ci95")
+    # continue from the saved model (-i), as rl_zoo3 does: a second run folder, the counters go on
+    checkpoint = sorted(run_dir.glob("rl_model_*_steps.zip"))
+    start = str(checkpoint[-1] if checkpoint else run_dir / f"{ENV}.zip")
+    run("maac_sb3.train", "--algo", algo, "--env", ENV, "-f", logs, "--eval-freq", "-1", "-i", start, *SMALL,
+        *TINY[algo])
+    assert (Path(logs) / algo / f"{ENV}_2" / f"{ENV}.zip").exists()
+
+
+def test_cli_compare_mode_uses_the_same_seeds(tmp_path):
+    logs = str(tmp_path / "logs")
+    for algo in ("ddsa", "cpfa"):
+        run("maac_sb3.train", "--algo", algo, "--env", ENV, "-f", logs, "--eval-freq", "-1", *SMALL, *TINY[algo])
+    out = run("maac_sb3.evaluate", "--compare", "ddsa", "cpfa", "-f", logs, "--env", ENV, "--episodes", "3",
+              "--max-steps", "100", "--no-progress").stdout
+    assert "ddsa collected" in out and "cpfa collected" in out
+    (path,) = glob.glob(str(tmp_path / "logs" / "comparisons" / "*.json"))
+    data = json.loads(Path(path).read_text())
+    assert data["episodes"]["ddsa"]["seeds"] == data["episodes"]["cpfa"]["seeds"] == [1000, 1001, 1002]
+    assert data["episodes"]["ddsa"]["ceiling_at"] == data["episodes"]["cpfa"]["ceiling_at"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--algo", "sac"], "--algo sac is not one of ours; valid: maac, cpfa, ddsa, ppo"),
+    (["--algo", "ddsa", "--env", "CartPole-v1"], "--env CartPole-v1 is not one of our worlds; valid ids: "
+                                                 "ForagingRandom-v0"),
+    (["--algo", "maac", "-params", "batchsize:64"], "hyperparameter 'batchsize' (from"),
+    (["--algo", "ddsa", "--env-kwargs", "n_agent:3"], "unknown ForagingConfig field"),
+    (["--algo", "maac", "--sampler", "genetic"], "--sampler genetic is not allowed; valid: random, tpe, auto, "
+                                                 "nsgaii"),
+])
+def test_cli_bad_input_names_what_is_allowed(tmp_path, args, message):
+    proc = run("maac_sb3.train", *args, "-n", "10", "-f", str(tmp_path), check=False, timeout=120)
+    assert proc.returncode != 0
+    assert message in proc.stderr + proc.stdout, proc.stderr[-2000:]
+
+
+def test_cli_bad_yaml_key_lists_valid_keys(tmp_path):
+    conf = tmp_path / "maac.yml"
+    conf.write_text("default:\n  n_timesteps: 100\n  policy: MlpPolicy\n  learning_rat: 0.001\n")
+    proc = run("maac_sb3.train", "--algo", "maac", "--conf-file", str(conf), "-f", str(tmp_path), check=False)
+    assert proc.returncode != 0
+    assert "hyperparameter 'learning_rat'" in proc.stderr and "learning_rate" in proc.stderr
+
+
+def test_cli_evaluate_errors(tmp_path):
+    proc = run("maac_sb3.evaluate", "--algo", "maac", "-f", str(tmp_path), check=False)
+    assert proc.returncode != 0 and "no maac run for ForagingSemiClustered-v0" in proc.stderr
+
+
+def test_cli_killed_training_resumes_from_its_last_checkpoint_with_its_replay_buffer(tmp_path):
+    logs = tmp_path / "logs"
+    cmd = [sys.executable, "-m", "maac_sb3.train", "--algo", "maac", "--env", ENV, "-f", str(logs), "--eval-freq",
+           "-1", "--save-freq", "400", "--seed", "1", *SMALL, "-n", "100000", "-params", "batch_size:64",
+           "learning_starts:64", "buffer_size:20000", "n_envs:4"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    run_dir = logs / "maac" / f"{ENV}_1"
+    deadline = time.time() + 240
+    while time.time() < deadline and len(list(run_dir.glob("rl_model_replay_buffer_*_steps.pkl"))) < 2:
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    saved = sorted(int(p.name.split("_")[-2]) for p in run_dir.glob("rl_model_replay_buffer_*_steps.pkl"))
+    assert len(saved) >= 2, "no checkpoint was written before the kill"
+    last = saved[-1]
+    out = run("maac_sb3.train", "--algo", "maac", "--env", ENV, "-f", str(logs), "--eval-freq", "-1",
+              "--save-freq", "400", *SMALL, "-n", str(last + 400), "-params", "batch_size:64",
+              "learning_starts:64", "buffer_size:20000", "n_envs:4", "--resume", str(run_dir)).stdout
+    assert f"rl_model_replay_buffer_{last}_steps.pkl" in out
+    assert f"Resuming at {last} of {last + 400} timesteps" in out
+
+    from maac_sb3 import MAAC
+    model = MAAC.load(run_dir / f"{ENV}.zip")
+    assert model.num_timesteps == last + 400  # one budget, counted across the kill
+    assert (run_dir / f"rl_model_{last + 400}_steps.zip").exists()
