@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)            ## the main job
-	$(BIN)/python -m maac_sb3.demo --env ForagingSemiClustered-v0 --out frame.png
+	$(BIN)/python -m maac_sb3.quickstart --env ForagingSemiClustered-v0 --folder demo-logs
 
 test: $(STAMP)           ## the whole test suite
 	$(BIN)/python -m pytest -q

@@ -94,14 +94,25 @@ def format_table(results: dict[str, EpisodeResults], env_id: str, seeds: np.ndar
     first = results[names[0]]
     head = (f"{env_id}: {len(seeds)} episodes (world seeds {seeds[0]}..{seeds[-1]}), "
             f"{int(first.checkpoints[-1])} steps; mean ± 95 % CI")
-    cols = ["step"] + [f"{n} collected" for n in names] + [f"{n} % of ceiling" for n in names] + ["ceiling"]
+    # the ceiling depends on the layout and the controller's speed cap: one column per distinct ceiling
+    groups: list[tuple[list[str], EpisodeResults]] = []
+    for n in names:
+        for members, r in groups:
+            if np.array_equal(results[n].ceiling_at, r.ceiling_at):
+                members.append(n)
+                break
+        else:
+            groups.append(([n], results[n]))
+    ceilings = [r for _, r in groups]
+    ceiling_cols = ["ceiling"] if len(groups) == 1 else [f"ceiling ({', '.join(m)})" for m, _ in groups]
+    cols = ["step"] + [f"{n} collected" for n in names] + [f"{n} % of ceiling" for n in names] + ceiling_cols
     lines = [head, "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for j, step in enumerate(first.checkpoints):
         cells = [str(int(step))]
         cells += [_pm(*mean_ci(results[n].collected_at[:, j])) for n in names]
         cells += [_pm(*(100 * v for v in mean_ci(results[n].collected_at[:, j]
                                                 / np.maximum(results[n].ceiling_at[:, j], 1)))) for n in names]
-        cells.append(_pm(*mean_ci(first.ceiling_at[:, j])))
+        cells += [_pm(*mean_ci(r.ceiling_at[:, j])) for r in ceilings]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "| per episode | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for metric, label in (("agent_collisions", "agent-agent collisions"),

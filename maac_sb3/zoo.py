@@ -303,15 +303,29 @@ class ForagingExperimentManager(ExperimentManager):
         agents = config_for(self.env_id, **harness_env_kwargs(self.algo, self.env_kwargs)).n_agents
         for i, cb in enumerate(self.callbacks):  # whole files, with the replay buffer: a resume loses nothing
             if isinstance(cb, CheckpointCallback):
-                self.callbacks[i] = AtomicCheckpointCallback(save_freq=cb.save_freq, save_path=cb.save_path,
-                                                             name_prefix=cb.name_prefix, verbose=cb.verbose,
-                                                             save_replay_buffer=self.algo == "maac")
+                self.callbacks[i] = AtomicCheckpointCallback(
+                    save_freq=cb.save_freq, save_path=cb.save_path, name_prefix=cb.name_prefix, verbose=cb.verbose,
+                    save_replay_buffer=self.algo == "maac", keep_buffers=2,
+                    on_save=lambda model: write_manifest(self.save_path, self.algo, self.env_id, self.seed,
+                                                         self.n_timesteps, model, self._started))
         self.callbacks.append(ForagingMetricsCallback(agents_per_world=agents if self.algo == "ppo" else 1))
 
     def _create_sampler(self, sampler_method: str):
         if self.extra_sampler is not None:
             return create_sampler(self.extra_sampler, self.seed, self.n_startup_trials)
         return super()._create_sampler(sampler_method)
+
+    # --- the run's manifest ------------------------------------------------------------------------------
+    def save_trained_model(self, model) -> None:
+        super().save_trained_model(model)
+        write_manifest(self.save_path, self.algo, self.env_id, self.seed, self.n_timesteps, model,
+                       getattr(self, "_started", None))
+
+    def setup_experiment(self):
+        import time
+
+        self._started = time.time()
+        return super().setup_experiment()
 
     # --- continue / resume ---------------------------------------------------------------------------
     def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv):
@@ -398,3 +412,54 @@ def load_for_predict(algo: str, path: str):
     model = MODEL_CLASSES[algo].load(path, device="cpu") if algo in ("maac", "ppo") else \
         MODEL_CLASSES[algo].load(path)
     return SharedPolicy(model) if algo == "ppo" else model
+
+
+def machine() -> dict[str, Any]:
+    """What a run's numbers depend on: CPU, cores, torch and threads."""
+    import platform
+
+    import torch as th
+
+    cpu = platform.processor() or "unknown"
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "torch": th.__version__, "torch_threads": th.get_num_threads(),
+            "cuda": th.cuda.is_available(), "python": platform.python_version()}
+
+
+def write_manifest(run_dir: str, algo: str, env_id: str, seed, budget: int, model, started: float | None) -> dict:
+    """``<run_dir>/manifest.json``: command, seed, budget, timesteps reached, wall time and machine of every
+    training segment of the run (a resumed run appends a segment)."""
+    import json
+    import sys
+    import time
+
+    path = os.path.join(run_dir, "manifest.json")
+    manifest = {"algo": algo, "env": env_id, "seed": seed, "budget_timesteps": int(budget), "segments": []}
+    if os.path.isfile(path):
+        with open(path) as f:
+            manifest = json.load(f)
+    now = time.time()
+    stamp = lambda t: time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime(t))  # noqa: E731
+    segment = {
+        "command": " ".join(getattr(sys, "orig_argv", sys.argv)),
+        "started": None if started is None else stamp(started),
+        "last_saved": stamp(now),
+        "wall_seconds": None if started is None else round(now - started, 1),
+        "timesteps_reached": int(getattr(model, "num_timesteps", 0)),
+        "machine": machine(),
+    }
+    # a segment is updated at every checkpoint and at the end, so a killed run keeps its wall time too
+    same = [i for i, s in enumerate(manifest["segments"]) if started is not None and s.get("started") == segment["started"]]
+    if same:
+        manifest["segments"][same[0]] = segment
+    else:
+        manifest["segments"].append(segment)
+    manifest["timesteps"] = int(getattr(model, "num_timesteps", 0))
+    manifest["wall_seconds_total"] = round(sum(s["wall_seconds"] or 0 for s in manifest["segments"]), 1)
+    with open(path, "w") as f:
+        json.dump(manifest, f, indent=1)
+    return manifest

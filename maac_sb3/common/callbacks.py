@@ -68,7 +68,17 @@ class AtomicCheckpointCallback(CheckpointCallback):
     """``CheckpointCallback`` whose files appear whole or not at all: each is written under a ``.part`` name
     and renamed, the replay buffer before the model, so a run killed mid-write still has a complete newest
     checkpoint (the one before) and a model zip is only ever beside a complete buffer. Same arguments and
-    file names as SB3's (``rl_model_<steps>_steps.zip``, ``rl_model_replay_buffer_<steps>_steps.pkl``)."""
+    file names as SB3's (``rl_model_<steps>_steps.zip``, ``rl_model_replay_buffer_<steps>_steps.pkl``).
+
+    :param keep_buffers: keep only the newest this many replay buffers (a 1M-transition buffer is 2.4 GB);
+        None keeps all. Model checkpoints are all kept.
+    :param on_save: called with the model after each checkpoint (the harness updates the run's manifest).
+    """
+
+    def __init__(self, *args, keep_buffers: int | None = None, on_save=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.keep_buffers, self.on_save = keep_buffers, on_save
+        self._buffers: list[str] = []
 
     def _on_step(self) -> bool:
         if self.n_calls % self.save_freq != 0:
@@ -78,6 +88,7 @@ class AtomicCheckpointCallback(CheckpointCallback):
             path = self._checkpoint_path("replay_buffer_", extension="pkl")
             self.model.save_replay_buffer(path + ".part")
             os.replace(path + ".part", path)
+            self._buffers.append(path)
         vec_normalize = self.model.get_vec_normalize_env() if self.save_vecnormalize else None
         if vec_normalize is not None:
             path = self._checkpoint_path("vecnormalize_", extension="pkl")
@@ -86,6 +97,13 @@ class AtomicCheckpointCallback(CheckpointCallback):
         path = self._checkpoint_path(extension="zip")
         self.model.save(path + ".part")
         os.replace(path + ".part", path)
+        if self.keep_buffers is not None:  # only after the new checkpoint is complete
+            while len(self._buffers) > self.keep_buffers:
+                old = self._buffers.pop(0)
+                if os.path.exists(old):
+                    os.remove(old)
+        if self.on_save is not None:
+            self.on_save(self.model)
         if self.verbose >= 1:
             print(f"Saving model checkpoint to {path}")
         return True
