@@ -47,10 +47,15 @@ def parse_env_kwargs(pairs: list[str] | None) -> dict:
     return out
 
 
-def evaluate(algo: str, model_path: str, run_dir: str, env_id: str, episodes: int, max_steps: int, seed: int,
-             env_kwargs: dict | None = None, deterministic: bool = True, progress: bool = True) -> EpisodeResults:
-    """Evaluate one saved model on ``episodes`` seeded worlds; returns the per-episode metrics."""
-    kwargs = {**trained_env_kwargs(run_dir, env_id), **(env_kwargs or {}), "max_steps": max_steps}
+def evaluate(algo: str, model_path: str, run_dir: str | None, env_id: str, episodes: int, max_steps: int,
+             seed: int, env_kwargs: dict | None = None, deterministic: bool = True,
+             progress: bool = True) -> EpisodeResults:
+    """Evaluate one saved model on ``episodes`` seeded worlds; returns the per-episode metrics.
+
+    The world is ``env_id`` with the training run's env kwargs (``run_dir``'s saved config, if any), then
+    ``env_kwargs``, then ``max_steps``."""
+    saved = trained_env_kwargs(run_dir, env_id) if run_dir is not None else {}
+    kwargs = {**saved, **(env_kwargs or {}), "max_steps": max_steps}
     kwargs = harness_env_kwargs(algo, kwargs)
     model = load_for_predict(algo, model_path)
     env = ForagingVecEnv(episodes, env_id, **kwargs)

@@ -444,8 +444,9 @@ def write_manifest(run_dir: str, algo: str, env_id: str, seed, budget: int, mode
             manifest = json.load(f)
     now = time.time()
     stamp = lambda t: time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime(t))  # noqa: E731
+    argv = list(getattr(sys, "orig_argv", sys.argv))
     segment = {
-        "command": " ".join(getattr(sys, "orig_argv", sys.argv)),
+        "command": " ".join(["python", *argv[1:]]),  # no interpreter path: the manifest travels with the model
         "started": None if started is None else stamp(started),
         "last_saved": stamp(now),
         "wall_seconds": None if started is None else round(now - started, 1),

@@ -1,0 +1,208 @@
+"""What the paper's experiments share: the runs, where their models live, training, evaluation, output.
+
+Every experiment script in benchmarks/paper/ evaluates committed models (benchmarks/paper/models/<name>.zip,
+each with <name>.json: the run's manifest, env kwargs and learning curve) on seeded 1000-step episodes, and
+writes CSV, a markdown table and a PNG into benchmarks/results/paper/. ``train(name)`` (``--retrain``) runs the
+documented CLI for a run at the paper's scale, resuming a killed run from its last checkpoint, and copies the
+result into models/.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+MODELS = ROOT / "benchmarks" / "paper" / "models"
+RESULTS = ROOT / "benchmarks" / "results" / "paper"
+RUNS_DIR = ROOT / "runs" / "paper"  # training folders (git-ignored: checkpoints and replay buffers are large)
+RUNS_REL = Path("runs") / "paper"  # as the commands name it (relative to the repository root, their cwd)
+EPISODES = 20  # the paper averages 10; the issue asks for at least 20
+SEED = 1000  # evaluation world seeds 1000..1019, never used in training (training uses seed + i, GA its own)
+MAX_STEPS = 1000  # the paper's test episodes
+
+LAYOUT_IDS = {"random": "ForagingRandom-v0", "semi-clustered": "ForagingSemiClustered-v0",
+              "clustered": "ForagingClustered-v0"}
+BLOCKS_ID = "ForagingRandomBlocks-v0"
+
+
+@dataclass(frozen=True)
+class Run:
+    name: str
+    algo: str
+    env: str
+    note: str
+    seed: int = 0
+
+
+RUN_LIST = [
+    Run("maac_semi", "maac", "ForagingSemiClustered-v0", "35,000 episodes x 100 steps (paper)"),
+    Run("maac_random", "maac", "ForagingRandom-v0", "35,000 episodes x 100 steps (paper)"),
+    Run("maac_clustered", "maac", "ForagingClustered-v0", "35,000 episodes x 100 steps (paper)"),
+    Run("maac_blocks", "maac", BLOCKS_ID, "30,000 episodes x 100 steps (paper)"),
+    Run("cpfa_semi", "cpfa", "ForagingSemiClustered-v0", "GA 50 x 20 generations x 8 episodes"),
+    Run("cpfa_blocks", "cpfa", BLOCKS_ID, "GA 50 x 20 generations x 8 episodes"),
+    Run("ddsa", "ddsa", "ForagingSemiClustered-v0", "no parameters"),
+]
+RUNS = {r.name: r for r in RUN_LIST}
+
+
+def model_path(name: str) -> Path:
+    return MODELS / f"{name}.zip"
+
+
+def available(name: str) -> bool:
+    return model_path(name).exists()
+
+
+def run_dir(run: Run) -> Path:
+    return RUNS_DIR / run.algo / f"{run.env}_1"
+
+
+def train_command(run: Run) -> list[str]:
+    cmd = [sys.executable, "-m", "maac_sb3.train", "--algo", run.algo, "--env", run.env, "-f", str(RUNS_REL),
+           "--seed", str(run.seed), "-tb", str(RUNS_REL / "tb"), "--eval-freq", "-1"]
+    if run.algo == "maac":
+        cmd += ["--save-freq", "100000"]
+    if run.algo == "cpfa":
+        cmd += ["--storage", str(RUNS_REL / f"{run.name}.log"), "--study-name", run.name]
+    if run.algo == "ddsa":
+        cmd += ["-n", "1000"]
+    folder = run_dir(run)
+    if folder.is_dir() and not (folder / f"{run.env}.zip").exists() and list(folder.glob("rl_model_*_steps.zip")):
+        cmd += ["--resume", str(folder.relative_to(ROOT))]  # a killed run: continue from its newest checkpoint
+    elif folder.is_dir() and (folder / f"{run.env}.zip").exists():
+        return []  # finished
+    return cmd
+
+
+def train(name: str) -> None:
+    """Train (or resume) one run with the documented CLI, then copy its model and record into models/."""
+    run = RUNS[name]
+    cmd = train_command(run)
+    if cmd:
+        print("$ python", " ".join(cmd[1:]), flush=True)
+        subprocess.run(cmd, check=True, cwd=ROOT)
+    publish(run)
+
+
+def learning_curve(run: Run) -> list[dict]:
+    """``foraging/collected`` and ``rollout/ep_rew_mean`` per logged step, from the run's TensorBoard log."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tb_root = RUNS_DIR / "tb" / run.env
+    tag_runs = sorted(tb_root.glob(f"{run.algo.upper()}_*")) if tb_root.is_dir() else []
+    rows: dict[int, dict] = {}
+    for folder in tag_runs:
+        acc = EventAccumulator(str(folder), size_guidance={"scalars": 0})
+        acc.Reload()
+        for tag in ("foraging/collected", "rollout/ep_rew_mean", "ga/best_so_far", "foraging/agent_collisions",
+                    "foraging/block_collisions"):
+            if tag in acc.Tags()["scalars"]:
+                for e in acc.Scalars(tag):
+                    rows.setdefault(int(e.step), {"step": int(e.step)})[tag] = float(e.value)
+    return [rows[k] for k in sorted(rows)]
+
+
+def publish(run: Run) -> None:
+    """Copy a finished run's model, manifest, env kwargs and learning curve into benchmarks/paper/models/."""
+    from maac_sb3.zoo import trained_env_kwargs
+
+    folder = run_dir(run)
+    MODELS.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(folder / f"{run.env}.zip", model_path(run.name))
+    manifest = json.loads((folder / "manifest.json").read_text()) if (folder / "manifest.json").exists() else {}
+    record = {"run": run.__dict__, "env_kwargs": trained_env_kwargs(str(folder), run.env), "manifest": manifest,
+              "learning_curve": learning_curve(run)}
+    (MODELS / f"{run.name}.json").write_text(json.dumps(record, indent=1))
+
+
+def record(name: str) -> dict:
+    path = MODELS / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def evaluate(name: str, env_id: str, episodes: int = EPISODES, seed: int = SEED):
+    """The committed model ``name`` on ``episodes`` seeded 1000-step episodes of ``env_id``."""
+    from maac_sb3.evaluate import evaluate as evaluate_model
+
+    run = RUNS[name]
+    # the training world's kwargs (e.g. max_steps 100) do not carry over: the test world is env_id as shipped
+    return evaluate_model(run.algo, str(model_path(name)), None, env_id, episodes, MAX_STEPS, seed,
+                          progress=False)
+
+
+def mean_ci(x) -> tuple[float, float]:
+    from maac_sb3.common.evaluation import mean_ci as ci
+
+    return ci(x)
+
+
+def pm(x, digits: int = 1) -> str:
+    m, h = mean_ci(x)
+    return f"{m:.{digits}f} ± {h:.{digits}f}"
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fields = list(dict.fromkeys(k for r in rows for k in r))
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def write_md(path: Path, title: str, lines: list[str]) -> str:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = "\n".join([f"# {title}", "", *lines]) + "\n"
+    path.write_text(text)
+    return text
+
+
+def missing_note(names: list[str]) -> list[str]:
+    gone = [n for n in names if not available(n)]
+    if not gone:
+        return []
+    return ["", "**Not yet trained** (no committed model): " + ", ".join(
+        f"`{n}` ({RUNS[n].note}; `python benchmarks/paper/reproduce.py --retrain {n}`)" for n in gone) + "."]
+
+
+def provenance(names: list[str]) -> list[str]:
+    """One line per model: its budget, wall time and machine, from its manifest."""
+    lines = ["", "Models (benchmarks/paper/models/, each with its manifest):", ""]
+    for n in names:
+        if not available(n):
+            continue
+        m = record(n).get("manifest", {})
+        segs = m.get("segments", [])
+        machine = segs[-1]["machine"]["cpu"] if segs else "unknown"
+        lines.append(f"* `{n}`: {RUNS[n].algo} trained on {RUNS[n].env}, {m.get('timesteps', '?')} timesteps "
+                     f"of a budget of {m.get('budget_timesteps', '?')}, {m.get('wall_seconds_total', '?')} s of "
+                     f"training in {len(segs)} segment(s) on {machine}")
+    return lines
+
+
+def figure():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def seeds_line(episodes: int = EPISODES, seed: int = SEED) -> str:
+    return (f"{episodes} seeded {MAX_STEPS}-step episodes per cell (world seeds {seed}..{seed + episodes - 1}, the "
+            "same for every controller), mean ± 95 % CI (Student t).")
+
+
+def ensure_numpy(x) -> np.ndarray:
+    return np.asarray(x, dtype=np.float64)

@@ -1,0 +1,67 @@
+"""Experiment 3 (paper Fig. 6): agent-agent collisions per 1000-step episode, MAAC (trained per distribution) vs DDSA.
+
+    python benchmarks/paper/fig6_agent_collisions.py [--episodes 20]
+
+MAAC trained on each of random, semi-clustered and clustered, evaluated there; DDSA on the same seeds. The paper:
+MAAC below 100 in all three and fewer than DDSA. Writes benchmarks/results/paper/fig6.{csv,md,png}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common as C  # noqa: E402
+
+MAAC = {"random": "maac_random", "semi-clustered": "maac_semi", "clustered": "maac_clustered"}
+
+
+def run(episodes: int = C.EPISODES) -> str:
+    res = {}
+    for layout, env in C.LAYOUT_IDS.items():
+        if C.available(MAAC[layout]):
+            res[("MAAC", layout)] = C.evaluate(MAAC[layout], env, episodes)
+        if C.available("ddsa"):
+            res[("DDSA", layout)] = C.evaluate("ddsa", env, episodes)
+    rows, lines = [], [C.seeds_line(episodes), "", "| distribution | MAAC (trained there) | DDSA | MAAC collected | "
+                       "DDSA collected |", "|---|---:|---:|---:|---:|"]
+    for layout in C.LAYOUT_IDS:
+        cells = []
+        for label in ("MAAC", "DDSA"):
+            r = res.get((label, layout))
+            cells.append(C.pm(r.agent_collisions) if r is not None else "not trained")
+            if r is not None:
+                m, h = C.mean_ci(r.agent_collisions)
+                rows.append(dict(controller=label, distribution=layout, agent_collisions_mean=round(m, 2),
+                                 agent_collisions_ci95=round(h, 2), collected_mean=round(r.collected.mean(), 2)))
+        collected = [C.pm(res[(k, layout)].collected) if (k, layout) in res else "-" for k in ("MAAC", "DDSA")]
+        lines.append(f"| {layout} | " + " | ".join(cells + collected) + " |")
+    C.write_csv(C.RESULTS / "fig6.csv", rows)
+    lines += ["", "A collision is counted once per contact (docs/environment.md); the paper reports MAAC below 100 "
+              "per episode in all three distributions and fewer than DDSA."]
+    lines += C.missing_note(list(MAAC.values()) + ["ddsa"]) + C.provenance(list(MAAC.values()) + ["ddsa"])
+    text = C.write_md(C.RESULTS / "fig6.md", "Experiment 3 (Fig. 6): agent-agent collisions", lines)
+    plt = C.figure()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for k, (label, color) in enumerate((("DDSA", "tab:blue"), ("MAAC", "tab:red"))):  # the paper's colours
+        means = [res[(label, l)].agent_collisions.mean() if (label, l) in res else np.nan for l in C.LAYOUT_IDS]
+        errs = [C.mean_ci(res[(label, l)].agent_collisions)[1] if (label, l) in res else 0 for l in C.LAYOUT_IDS]
+        ax.bar(np.arange(3) + 0.4 * k, means, 0.4, yerr=errs, capsize=3, color=color, label=label)
+    ax.set_xticks(np.arange(3) + 0.2, list(C.LAYOUT_IDS))
+    ax.set_ylabel("agent-agent collisions per 1000-step episode")
+    ax.legend()
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(C.RESULTS / "fig6.png", dpi=120)
+    plt.close(fig)
+    return text
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--episodes", type=int, default=C.EPISODES)
+    print(run(p.parse_args().episodes))

@@ -1,0 +1,44 @@
+"""Learning curves of the paper runs (from the TensorBoard logs recorded in each model's JSON) as one PNG.
+
+    python benchmarks/paper/learning_curves.py
+
+Writes benchmarks/results/paper/learning_curves.{png,md}: MAAC's training-episode foraging/collected (100-step
+episodes) per run, and CPFA's GA best-so-far per trial.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common as C  # noqa: E402
+
+
+def run() -> str:
+    plt = C.figure()
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    lines = ["Each run's curve is stored in benchmarks/paper/models/<run>.json (exported from its TensorBoard log).",
+             "", "| run | points | last value |", "|---|---:|---:|"]
+    for name, run in C.RUNS.items():
+        curve = C.record(name).get("learning_curve", [])
+        tag, ax = ("foraging/collected", ax1) if run.algo == "maac" else ("ga/best_so_far", ax2)
+        pts = [(r["step"], r[tag]) for r in curve if tag in r]
+        if pts:
+            ax.plot(*zip(*pts), label=name, lw=1)
+            lines.append(f"| {name} | {len(pts)} | {pts[-1][1]:.1f} |")
+    ax1.set(xlabel="training transitions", ylabel="collected per 100-step training episode", title="MAAC")
+    ax2.set(xlabel="GA trial", ylabel="best mean collected so far (1000-step episodes)", title="CPFA GA")
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+        if ax.lines:
+            ax.legend(fontsize=8)
+    fig.tight_layout()
+    C.RESULTS.mkdir(parents=True, exist_ok=True)
+    fig.savefig(C.RESULTS / "learning_curves.png", dpi=110)
+    plt.close(fig)
+    return C.write_md(C.RESULTS / "learning_curves.md", "Learning curves", lines)
+
+
+if __name__ == "__main__":
+    print(run())

@@ -1,0 +1,56 @@
+"""Regenerate every figure and table of the paper's experiments from the committed models (one command).
+
+    python benchmarks/paper/reproduce.py                    # evaluate committed models -> benchmarks/results/paper/
+    python benchmarks/paper/reproduce.py --retrain          # first train (or resume) every run, then evaluate
+    python benchmarks/paper/reproduce.py --retrain maac_semi cpfa_semi   # only these runs
+
+Runs: maac_semi, maac_random, maac_clustered, maac_blocks (MAAC at the paper's scale, hours each on 2 cores;
+killed runs resume from their last checkpoint), cpfa_semi, cpfa_blocks (the full GA, minutes), ddsa. Training
+goes through ``python -m maac_sb3.train`` into runs/paper/ and the results are copied to benchmarks/paper/models/
+with their manifests. Evaluation: 20 seeded 1000-step episodes per cell (world seeds 1000..1019).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common as C  # noqa: E402
+import fig5_foraging  # noqa: E402
+import fig6_agent_collisions  # noqa: E402
+import fig8_block_collisions  # noqa: E402
+import learning_curves  # noqa: E402
+import table2_robustness  # noqa: E402
+
+EXPERIMENTS = [("Experiment 1 (Fig. 5)", fig5_foraging), ("Experiment 2 (Table II)", table2_robustness),
+               ("Experiment 3 (Fig. 6)", fig6_agent_collisions), ("Experiment 4 (Fig. 8)", fig8_block_collisions),
+               ("Learning curves", learning_curves)]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--retrain", nargs="*", metavar="RUN", help=f"train these runs first (none named: all of "
+                   f"{', '.join(C.RUNS)})")
+    p.add_argument("--episodes", type=int, default=C.EPISODES)
+    args = p.parse_args()
+    if args.retrain is not None:
+        names = args.retrain or list(C.RUNS)
+        unknown = [n for n in names if n not in C.RUNS]
+        if unknown:
+            raise SystemExit(f"reproduce.py: error: unknown run {unknown[0]!r}; valid: {', '.join(C.RUNS)}")
+        for name in names:
+            C.train(name)
+    t0 = time.perf_counter()
+    for title, module in EXPERIMENTS:
+        t = time.perf_counter()
+        print(f"\n===== {title}\n")
+        print(module.run(args.episodes) if module is not learning_curves else module.run())
+        print(f"({time.perf_counter() - t:.0f} s)")
+    print(f"\nall experiments regenerated in {time.perf_counter() - t0:.0f} s; outputs in {C.RESULTS}")
+
+
+if __name__ == "__main__":
+    main()
