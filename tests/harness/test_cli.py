@@ -121,3 +121,27 @@ def test_cli_killed_training_resumes_from_its_last_checkpoint_with_its_replay_bu
     model = MAAC.load(run_dir / f"{ENV}.zip")
     assert model.num_timesteps == last + 400  # one budget, counted across the kill
     assert (run_dir / f"rl_model_{last + 400}_steps.zip").exists()
+
+
+@pytest.mark.parametrize("sampler", ["tpe", "nsgaii"])
+def test_cli_optimize_maac_with_the_zoo_machinery(tmp_path, sampler):
+    storage = tmp_path / "study.log"
+    out = run("maac_sb3.train", "--algo", "maac", "--env", ENV, "-f", str(tmp_path), "-optimize", "--n-trials", "2",
+              "--n-evaluations", "1", "--eval-episodes", "1", "--sampler", sampler, "--pruner", "none",
+              "--storage", str(storage), "--study-name", "maac-test", "--no-optim-plots", "--seed", "0", *SMALL,
+              "-n", "300", "-params", "learning_starts:64", "buffer_size:5000", "n_envs:2").stdout
+    assert "Number of finished trials:  2" in out
+    import optuna
+    study = optuna.load_study(study_name="maac-test", storage=optuna.storages.JournalStorage(
+        optuna.storages.journal.JournalFileBackend(str(storage))))
+    assert len(study.trials) == 2 and {"learning_rate", "tau", "batch_size"} <= set(study.trials[0].params)
+    assert glob.glob(str(tmp_path / "maac" / "report_*.csv"))
+
+
+def test_cli_enjoy_records_a_gif(tmp_path):
+    logs = str(tmp_path / "logs")
+    run("maac_sb3.train", "--algo", "ddsa", "--env", ENV, "-f", logs, "--eval-freq", "-1", *SMALL, "-n", "100")
+    gif = tmp_path / "ddsa.gif"
+    out = run("maac_sb3.enjoy", "--algo", "ddsa", "-f", logs, "--env", ENV, "--gif", str(gif), "--max-steps", "20",
+              "--every", "5", "--size", "120").stdout
+    assert gif.read_bytes()[:6] in (b"GIF89a", b"GIF87a") and "4 frames" in out
