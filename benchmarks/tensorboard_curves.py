@@ -19,13 +19,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
+# (tag, title, x label, whether CPFA's per-trial logs belong on this panel)
 PANELS = [
-    ("foraging/collected", "foraging/collected (per training episode)"),
-    ("train/critic_loss", "train/critic_loss (MAAC)"),
-    ("train/entropy", "train/entropy (MAAC policies, nats)"),
-    ("train/attention_entropy", "train/attention_entropy (MAAC critic, nats)"),
-    ("foraging/agent_collisions", "foraging/agent_collisions (per episode)"),
-    ("ga/best_so_far", "ga/best_so_far (CPFA GA, collected)"),
+    ("foraging/collected", "foraging/collected (training episodes)", "env transitions", False),
+    ("train/critic_loss", "train/critic_loss (MAAC)", "env transitions", False),
+    ("train/entropy", "train/entropy (MAAC policies, nats)", "env transitions", False),
+    ("train/attention_entropy", "train/attention_entropy (MAAC critic, nats)", "env transitions", False),
+    ("foraging/agent_collisions", "foraging/agent_collisions (training episodes)", "env transitions", False),
+    ("ga/best_so_far", "ga/best_so_far (CPFA GA: collected, 8 x 1000 steps)", "GA trial", True),
 ]
 
 
@@ -49,13 +50,14 @@ def main() -> None:
     if not runs:
         raise SystemExit(f"no TensorBoard runs under {args.logdir}")
     fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
-    for ax, (tag, title) in zip(axes.flat, PANELS):
+    for ax, (tag, title, xlabel, ga_panel) in zip(axes.flat, PANELS):
         for run, acc in runs.items():
-            if tag in acc.Tags()["scalars"]:
+            if tag in acc.Tags()["scalars"] and ("CPFA" in run) == ga_panel:
                 events = acc.Scalars(tag)
-                ax.plot([e.step for e in events], [e.value for e in events], label=run, lw=1.2)
+                ax.plot([e.step for e in events], [e.value for e in events], label=run, lw=1.2,
+                        marker="o" if len(events) < 5 else None)
         ax.set_title(title, fontsize=9)
-        ax.set_xlabel("step (env transitions; CPFA: trial)", fontsize=8)
+        ax.set_xlabel(xlabel, fontsize=8)
         ax.grid(alpha=0.3)
         ax.tick_params(labelsize=7)
         if ax.lines:
