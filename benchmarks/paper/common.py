@@ -206,3 +206,28 @@ def seeds_line(episodes: int = EPISODES, seed: int = SEED) -> str:
 
 def ensure_numpy(x) -> np.ndarray:
     return np.asarray(x, dtype=np.float64)
+
+
+def save_figure(fig, ax, name: str, ylabel: str | None = None, title: str | None = None) -> None:
+    """The finishing touches every experiment's figure shares, then benchmarks/results/paper/<name>.png."""
+    plt = figure()
+    if ylabel:
+        ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title, fontsize=10)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend()
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    fig.savefig(RESULTS / f"{name}.png", dpi=120)
+    plt.close(fig)
+
+
+def cli(run, doc: str) -> None:
+    """``python <experiment>.py [--episodes N]``: run it and print its markdown."""
+    import argparse
+
+    p = argparse.ArgumentParser(description=doc.split("\n")[0])
+    p.add_argument("--episodes", type=int, default=EPISODES)
+    print(run(p.parse_args().episodes))

@@ -7,7 +7,6 @@ MAAC trained on semi-clustered, CPFA tuned there by the GA, DDSA; writes benchma
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -46,17 +45,9 @@ def run(episodes: int = C.EPISODES) -> str:
         h = [C.mean_ci(res.collected_at[:, j])[1] for j in range(len(res.checkpoints))]
         ax.errorbar(res.checkpoints, m, yerr=h, marker="o", ms=4, capsize=3, color=COLORS[label], label=label)
     ax.set_xlabel("step")
-    ax.set_ylabel("resources collected")
-    ax.set_title(f"Semi-clustered, 6 agents, {episodes} episodes (mean ± 95 % CI)", fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(C.RESULTS / "fig5.png", dpi=120)
-    plt.close(fig)
+    C.save_figure(fig, ax, "fig5", "resources collected",
+                  f"Semi-clustered, 6 agents, {episodes} episodes (mean ± 95 % CI)")
     return text
 
-
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--episodes", type=int, default=C.EPISODES)
-    print(run(p.parse_args().episodes))
+    C.cli(run, __doc__)

@@ -8,7 +8,6 @@ MAAC below 100 in all three and fewer than DDSA. Writes benchmarks/results/paper
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -52,16 +51,8 @@ def run(episodes: int = C.EPISODES) -> str:
         errs = [C.mean_ci(res[(label, l)].agent_collisions)[1] if (label, l) in res else 0 for l in C.LAYOUT_IDS]
         ax.bar(np.arange(3) + 0.4 * k, means, 0.4, yerr=errs, capsize=3, color=color, label=label)
     ax.set_xticks(np.arange(3) + 0.2, list(C.LAYOUT_IDS))
-    ax.set_ylabel("agent-agent collisions per 1000-step episode")
-    ax.legend()
-    ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    fig.savefig(C.RESULTS / "fig6.png", dpi=120)
-    plt.close(fig)
+    C.save_figure(fig, ax, "fig6", "agent-agent collisions per 1000-step episode")
     return text
 
-
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--episodes", type=int, default=C.EPISODES)
-    print(run(p.parse_args().episodes))
+    C.cli(run, __doc__)

@@ -8,7 +8,6 @@ than DDSA and 50.93 % fewer than CPFA. Writes benchmarks/results/paper/fig8.{csv
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -46,16 +45,8 @@ def run(episodes: int = C.EPISODES) -> str:
     ax.bar(labels, [res[k].block_collisions.mean() for k in labels],
            yerr=[C.mean_ci(res[k].block_collisions)[1] for k in labels], capsize=4,
            color=[COLORS[k] for k in labels])
-    ax.set_ylabel("agent-block collisions per 1000-step episode")
-    ax.set_title("Random resources + 12 blocks", fontsize=10)
-    ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    fig.savefig(C.RESULTS / "fig8.png", dpi=120)
-    plt.close(fig)
+    C.save_figure(fig, ax, "fig8", "agent-block collisions per 1000-step episode", "Random resources + 12 blocks")
     return text
 
-
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--episodes", type=int, default=C.EPISODES)
-    print(run(p.parse_args().episodes))
+    C.cli(run, __doc__)

@@ -8,7 +8,6 @@ semi-clustered, beside the paper's numbers. Writes benchmarks/results/paper/tabl
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -54,17 +53,8 @@ def run(episodes: int = C.EPISODES) -> str:
         errs = [C.mean_ci(res[(label, layout)].collected_at[:, -1])[1] for layout in C.LAYOUT_IDS]
         ax.bar(np.arange(3) + k * width, means, width, yerr=errs, capsize=3, label=label)
     ax.set_xticks(np.arange(3) + width * (len(labels) - 1) / 2, list(C.LAYOUT_IDS))
-    ax.set_ylabel("collected at 1000 steps")
-    ax.set_title("Trained/tuned once on semi-clustered", fontsize=10)
-    ax.legend()
-    ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    fig.savefig(C.RESULTS / "table2.png", dpi=120)
-    plt.close(fig)
+    C.save_figure(fig, ax, "table2", "collected at 1000 steps", "Trained/tuned once on semi-clustered")
     return text
 
-
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--episodes", type=int, default=C.EPISODES)
-    print(run(p.parse_args().episodes))
+    C.cli(run, __doc__)
