@@ -242,6 +242,16 @@ def constructor_arguments(algo: str) -> set[str]:
     return names - {"self", "env", "_init_setup_model"}
 
 
+def checkpoint_buffer(model_path: str) -> str | None:
+    """The replay buffer saved with a model: ``rl_model_replay_buffer_<N>_steps.pkl`` beside a checkpoint
+    ``rl_model_<N>_steps.zip``, else the zoo's ``replay_buffer.pkl`` in the same folder, else None."""
+    folder, name = os.path.split(model_path)
+    m = re.fullmatch(r"(.*)_(\d+)_steps\.zip", name)
+    candidates = [os.path.join(folder, f"{m.group(1)}_replay_buffer_{m.group(2)}_steps.pkl")] if m else []
+    candidates.append(os.path.join(folder, "replay_buffer.pkl"))
+    return next((c for c in candidates if os.path.exists(c)), None)
+
+
 def latest_checkpoint(run_dir: str) -> tuple[str, str | None]:
     """The newest ``rl_model_<steps>_steps.zip`` of a run folder and its replay buffer (or None)."""
     found = [(int(m.group(1)), p) for p in glob.glob(os.path.join(run_dir, "rl_model_*_steps.zip"))
@@ -250,8 +260,7 @@ def latest_checkpoint(run_dir: str) -> tuple[str, str | None]:
         raise HarnessError(f"--resume {run_dir}: no checkpoint rl_model_<steps>_steps.zip there (train with "
                            "--save-freq N to write them)")
     steps, path = max(found)
-    buffer = os.path.join(run_dir, f"rl_model_replay_buffer_{steps}_steps.pkl")
-    return path, buffer if os.path.exists(buffer) else None
+    return path, checkpoint_buffer(path)
 
 
 class ForagingExperimentManager(ExperimentManager):
@@ -329,9 +338,11 @@ class ForagingExperimentManager(ExperimentManager):
 
     # --- continue / resume ---------------------------------------------------------------------------
     def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv):
-        if self.algo in SCRIPTED or self.resume_dir is None:
+        if self.algo in SCRIPTED:
             hyperparams.setdefault("policy", None)
             return super()._load_pretrained_agent(hyperparams, env)
+        if self.resume_dir is None:  # -i: the zoo's replay_buffer.pkl beside the zip, or the checkpoint's own
+            self._resume_buffer = checkpoint_buffer(self.trained_agent)
         hyperparams = {k: v for k, v in hyperparams.items() if k not in ("policy", "policy_kwargs")}
         model = zoo_utils.ALGOS[self.algo].load(self.trained_agent, env=env, seed=self.seed,
                                                  tensorboard_log=self.tensorboard_log, verbose=self.verbose,

@@ -50,9 +50,11 @@ def test_cli_every_algo_trains_saves_evaluates_and_continues(tmp_path, algo):
     # continue from the saved model (-i), as rl_zoo3 does: a second run folder, the counters go on
     checkpoint = sorted(run_dir.glob("rl_model_*_steps.zip"))
     start = str(checkpoint[-1] if checkpoint else run_dir / f"{ENV}.zip")
-    run("maac_sb3.train", "--algo", algo, "--env", ENV, "-f", logs, "--eval-freq", "-1", "-i", start, *SMALL,
-        *TINY[algo])
+    out = run("maac_sb3.train", "--algo", algo, "--env", ENV, "-f", logs, "--eval-freq", "-1", "-i", start, *SMALL,
+              *TINY[algo]).stdout
     assert (Path(logs) / algo / f"{ENV}_2" / f"{ENV}.zip").exists()
+    if algo == "maac":  # the checkpoint's own replay buffer comes with it
+        assert "rl_model_replay_buffer_600_steps.pkl" in out
 
 
 def test_cli_compare_mode_uses_the_same_seeds(tmp_path):
