@@ -18,8 +18,8 @@ import numpy as np
 from maac_sb3.common.evaluation import seed_worlds
 from maac_sb3.common.vec_env import ForagingVecEnv
 from maac_sb3.evaluate import DEFAULT_SEED, parse_env_kwargs
-from maac_sb3.zoo import (ALGORITHMS, HarnessError, check_env_id, find_model, harness_env_kwargs,
-                          load_for_predict, trained_env_kwargs)
+from maac_sb3.zoo import (ALGORITHMS, check_env_id, check_model_fits, evaluation_env_kwargs, find_model,
+                          load_for_predict, user_errors)
 
 
 def record(model, env: ForagingVecEnv, seed: int, every: int = 1, on_frame=None) -> tuple[list[np.ndarray], dict]:
@@ -73,14 +73,15 @@ def main(argv: list[str] | None = None) -> None:
         env_id = check_env_id(args.env)
         path, run_dir = find_model(args.algo, args.folder, env_id, args.exp_id, args.load_best,
                                    args.load_checkpoint, args.load_last_checkpoint, args.model)
-        kwargs = {**trained_env_kwargs(run_dir, env_id), **parse_env_kwargs(args.env_kwargs),
-                  "max_steps": args.max_steps}
-        kwargs = harness_env_kwargs(args.algo, kwargs)
+        kwargs = evaluation_env_kwargs(args.algo, run_dir, env_id, parse_env_kwargs(args.env_kwargs),
+                                       args.max_steps)
         model = load_for_predict(args.algo, path)
-    except HarnessError as err:
+        if args.gif:
+            env = ForagingVecEnv(1, env_id, render_mode="rgb_array", render_size=args.size, **kwargs)
+            check_model_fits(args.algo, model, env)
+    except user_errors() as err:
         raise SystemExit(f"maac_sb3.enjoy: error: {err}") from None
     if args.gif:
-        env = ForagingVecEnv(1, env_id, render_mode="rgb_array", render_size=args.size, **kwargs)
         frames, info = record(model, env, args.seed, every=max(1, args.every))
         write_gif(args.gif, frames, args.fps)
         print(f"wrote {args.gif}: {len(frames)} frames; collected {info.get('collected')} in "
@@ -88,12 +89,12 @@ def main(argv: list[str] | None = None) -> None:
         return
     import gymnasium as gym
 
-    try:
+    try:  # the window opens at the first reset
         env = gym.make(f"mpe_foraging:{env_id}", render_mode="human", render_size=args.size, **kwargs)
+        obs, _ = env.reset(seed=args.seed)
     except Exception as err:  # no display, no pygame: say so instead of a deep traceback
         raise SystemExit(f"maac_sb3.enjoy: error: cannot open a window ({err}); record a GIF with --gif "
                          "out.gif instead") from None
-    obs, _ = env.reset(seed=args.seed)
     state, start = None, np.ones(1, bool)
     for _ in range(args.max_steps):
         actions, state = model.predict(obs[None], state=state, episode_start=start, deterministic=True)

@@ -25,8 +25,8 @@ import numpy as np
 
 from maac_sb3.common.evaluation import EpisodeResults, mean_ci, run_episodes
 from maac_sb3.common.vec_env import ForagingVecEnv
-from maac_sb3.zoo import (ALGORITHMS, HarnessError, check_env_id, find_model, harness_env_kwargs,
-                          load_for_predict, trained_env_kwargs)
+from maac_sb3.zoo import (ALGORITHMS, HarnessError, check_env_id, check_model_fits, evaluation_env_kwargs,
+                          find_model, load_for_predict, user_errors)
 
 DEFAULT_SEED = 1000  # training worlds use seed + i and EvalCallback seed + 10_000 (maac_sb3/zoo.py)
 
@@ -54,11 +54,10 @@ def evaluate(algo: str, model_path: str, run_dir: str | None, env_id: str, episo
 
     The world is ``env_id`` with the training run's env kwargs (``run_dir``'s saved config, if any), then
     ``env_kwargs``, then ``max_steps``."""
-    saved = trained_env_kwargs(run_dir, env_id) if run_dir is not None else {}
-    kwargs = {**saved, **(env_kwargs or {}), "max_steps": max_steps}
-    kwargs = harness_env_kwargs(algo, kwargs)
+    kwargs = evaluation_env_kwargs(algo, run_dir, env_id, env_kwargs, max_steps)
     model = load_for_predict(algo, model_path)
     env = ForagingVecEnv(episodes, env_id, **kwargs)
+    check_model_fits(algo, model, env)
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -195,12 +194,15 @@ def main(argv: list[str] | None = None) -> dict[str, EpisodeResults]:
         for algo, folder, exp_id in specs:
             path, run_dir = find_model(algo, folder, env_id, exp_id, args.load_best, args.load_checkpoint,
                                        args.load_last_checkpoint, args.model if not args.compare else None)
-            name = algo if algo not in results else f"{algo}:{exp_id}"
+            name, k = algo, 1
+            while name in results:  # the same algorithm twice: label by folder and run, then a counter
+                k += 1
+                name = f"{algo}:{folder}:{exp_id}" if k == 2 else f"{algo}:{folder}:{exp_id}#{k}"
             t = time.perf_counter()
             results[name] = evaluate(algo, path, run_dir, env_id, args.episodes, args.max_steps, args.seed,
                                      env_kwargs, not args.stochastic, progress=not args.no_progress)
             sources[name] = {"model": path, "seconds": round(time.perf_counter() - t, 2)}
-    except HarnessError as err:
+    except user_errors() as err:
         raise SystemExit(f"maac_sb3.evaluate: error: {err}") from None
     seeds = args.seed + np.arange(args.episodes)
     print(format_table(results, env_id, seeds))

@@ -18,7 +18,7 @@ import sys
 from importlib import resources
 
 from maac_sb3.zoo import (ALGORITHMS, EXTRA_SAMPLERS, ZOO_SAMPLERS, ForagingExperimentManager, HarnessError,
-                          check_env_id, register)
+                          check_env_id, register, user_errors)
 
 DEFAULT_ENV = "ForagingSemiClustered-v0"
 
@@ -45,8 +45,31 @@ def _drop(argv: list[str], flag: str) -> list[str]:
     return out
 
 
+def _resume_identity(argv: list[str]) -> list[str]:
+    """A resumed run keeps its algorithm, world and hyperparameters: take the first two from its folder
+    (``<log-folder>/<algo>/<env>_<n>``) and refuse flags that would change them."""
+    resume = _value(argv, "--resume")
+    if resume is None:
+        return argv
+    folder = os.path.normpath(resume)
+    algo, env = os.path.basename(os.path.dirname(folder)), os.path.basename(folder).rsplit("_", 1)[0]
+    for flag, value in (("--algo", algo), ("--env", env)):
+        given = _value(argv, flag)
+        if given is not None and given != value:
+            raise HarnessError(f"{flag} {given} does not match the run being resumed ({resume} is a {algo} run on "
+                               f"{env}); drop {flag} or resume the right folder")
+        if given is None:
+            argv = [*argv, flag, value]
+    for flag in ("-params", "--hyperparams", "--env-kwargs", "-conf", "--conf-file"):
+        if _value(argv, flag) is not None:
+            raise HarnessError(f"{flag} is not allowed with --resume: a resumed run keeps the hyperparameters and "
+                               "world it started with (only -n, the budget, may change)")
+    return argv
+
+
 def prepare_argv(argv: list[str]) -> tuple[list[str], str | None, str | None]:
     """The zoo's argv plus what only we understand: (argv, extra sampler, resume dir)."""
+    argv = _resume_identity(argv)
     algo = _value(argv, "--algo")
     if algo is None:
         argv = ["--algo", "maac", *argv]
@@ -95,7 +118,7 @@ def main(argv: list[str] | None = None) -> None:
     sys.argv = ["python -m maac_sb3.train", *argv]
     try:
         zoo_train.train()
-    except HarnessError as err:
+    except user_errors() as err:
         raise SystemExit(f"maac_sb3.train: error: {err}") from None
 
 

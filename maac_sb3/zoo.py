@@ -41,13 +41,23 @@ ALGORITHMS = ("maac", "cpfa", "ddsa", "ppo")
 SCRIPTED = ("cpfa", "ddsa")
 ZOO_SAMPLERS = ("random", "tpe", "auto")
 EXTRA_SAMPLERS = ("nsgaii", "cmaes", "gp")
-# keys the zoo consumes itself before the rest reaches the algorithm's constructor
-ZOO_KEYS = {"n_timesteps", "n_envs", "policy", "normalize", "env_kwargs", "env_wrapper", "vec_env_wrapper",
-            "callback", "frame_stack", "monitor_kwargs", "noise_type", "noise_std", "normalize_kwargs"}
+# keys the zoo consumes itself before the rest reaches the algorithm's constructor, and that our envs honour
+# (normalize, env/vec-env wrappers, frame stacking, monitor kwargs and action noise are refused: create_envs
+# builds the batched worlds itself and would silently ignore them)
+ZOO_KEYS = {"n_timesteps", "n_envs", "policy", "env_kwargs", "callback"}
 
 
 class HarnessError(ValueError):
     """A bad flag, env id, YAML key or env kwarg; the message names it and lists what is allowed."""
+
+
+def user_errors() -> tuple[type[Exception], ...]:
+    """The exceptions that mean bad input, not a bug: the CLIs print their message in one line."""
+    from maac_sb3.common.contract import EnvContractError
+    from maac_sb3.scripted.base import ParameterError, ScriptedModelError
+    from mpe_foraging import ConfigError
+
+    return HarnessError, ConfigError, EnvContractError, ScriptedModelError, ParameterError
 
 
 # --- the scripted controllers as zoo algorithms ---------------------------------------------------------
@@ -252,12 +262,12 @@ def checkpoint_buffer(model_path: str) -> str | None:
     return next((c for c in candidates if os.path.exists(c)), None)
 
 
-def latest_checkpoint(run_dir: str) -> tuple[str, str | None]:
+def latest_checkpoint(run_dir: str, flag: str = "--resume") -> tuple[str, str | None]:
     """The newest ``rl_model_<steps>_steps.zip`` of a run folder and its replay buffer (or None)."""
     found = [(int(m.group(1)), p) for p in glob.glob(os.path.join(run_dir, "rl_model_*_steps.zip"))
              if (m := re.search(r"rl_model_(\d+)_steps\.zip$", p))]
     if not found:
-        raise HarnessError(f"--resume {run_dir}: no checkpoint rl_model_<steps>_steps.zip there (train with "
+        raise HarnessError(f"{flag} {run_dir}: no checkpoint rl_model_<steps>_steps.zip there (train with "
                            "--save-freq N to write them)")
     steps, path = max(found)
     return path, checkpoint_buffer(path)
@@ -280,6 +290,14 @@ class ForagingExperimentManager(ExperimentManager):
 
     # --- hyperparameters ---------------------------------------------------------------------------
     def read_hyperparameters(self):
+        if self.resume_dir is not None:  # the run's own hyperparameters, as it saved them
+            import yaml
+
+            with open(os.path.join(self.params_path, "config.yml")) as f:
+                saved = dict(yaml.load(f, Loader=yaml.UnsafeLoader))
+            self.env_kwargs = self.eval_env_kwargs = dict(saved.get("env_kwargs") or {})
+            print(f"Resuming with the run's hyperparameters: {saved}")
+            return dict(saved), saved
         cli_env_kwargs = dict(self.env_kwargs)
         self.env_kwargs = {}  # merge below instead of the zoo's wholesale replacement
         hyperparams, saved = super().read_hyperparameters()
@@ -318,6 +336,10 @@ class ForagingExperimentManager(ExperimentManager):
                     on_save=lambda model: write_manifest(self.save_path, self.algo, self.env_id, self.seed,
                                                          self.n_timesteps, model, self._started))
         self.callbacks.append(ForagingMetricsCallback(agents_per_world=agents if self.algo == "ppo" else 1))
+
+    def _save_config(self, saved_hyperparams: dict[str, Any]) -> None:
+        if self.resume_dir is None:  # a resumed run keeps the config, args and command it started with
+            super()._save_config(saved_hyperparams)
 
     def _create_sampler(self, sampler_method: str):
         if self.extra_sampler is not None:
@@ -360,9 +382,13 @@ class ForagingExperimentManager(ExperimentManager):
         if remaining <= 0:
             return None
         callbacks = self.callbacks
+        kwargs: dict[str, Any] = {}  # the zoo's log-interval rule: -1 default, below -1 no auto-logging
+        if self.log_interval > -1:
+            kwargs["log_interval"] = self.log_interval
+        elif self.log_interval < -1:
+            kwargs["log_interval"] = None
         try:
-            model.learn(remaining, callback=callbacks, reset_num_timesteps=False,
-                        **({"log_interval": self.log_interval} if self.log_interval > -1 else {}))
+            model.learn(remaining, callback=callbacks, reset_num_timesteps=False, **kwargs)
         except KeyboardInterrupt:
             pass
         finally:
@@ -396,7 +422,7 @@ def find_model(algo: str, folder: str, env_id: str, exp_id: int = 0, load_best: 
     elif load_checkpoint is not None:
         path = os.path.join(run_dir, f"rl_model_{load_checkpoint}_steps.zip")
     elif load_last_checkpoint:
-        path = latest_checkpoint(run_dir)[0]
+        path = latest_checkpoint(run_dir, "--load-last-checkpoint")[0]
     else:
         path = os.path.join(run_dir, f"{env_id}.zip")
     if not os.path.isfile(path):
@@ -404,16 +430,38 @@ def find_model(algo: str, folder: str, env_id: str, exp_id: int = 0, load_best: 
     return path, run_dir
 
 
-def trained_env_kwargs(run_dir: str, env_id: str) -> dict:
-    """The env kwargs a zoo run trained with (its saved ``config.yml``), or {}."""
+def trained_env_kwargs(run_dir: str | None, env_id: str | None = None) -> dict:
+    """The env kwargs a zoo run trained with (its saved ``<train env>/config.yml``), or {}."""
     import yaml
 
-    path = os.path.join(run_dir, env_id, "config.yml")
-    if not os.path.isfile(path):
+    if run_dir is None:
+        return {}
+    found = sorted(glob.glob(os.path.join(run_dir, "*", "config.yml")))
+    preferred = os.path.join(run_dir, env_id or "", "config.yml")
+    path = preferred if preferred in found else (found[0] if found else None)
+    if path is None:
         return {}
     with open(path) as f:
         saved = yaml.load(f, Loader=yaml.UnsafeLoader)  # our own file: an OrderedDict the zoo wrote
     return dict(saved.get("env_kwargs") or {})
+
+
+def evaluation_env_kwargs(algo: str, run_dir: str | None, env_id: str, overrides: dict | None,
+                          max_steps: int) -> dict:
+    """The world a saved model is evaluated or watched in: the run's training env kwargs, then ``overrides``,
+    then ``max_steps``, in the algorithm's action mode."""
+    return harness_env_kwargs(algo, {**trained_env_kwargs(run_dir, env_id), **(overrides or {}),
+                                     "max_steps": max_steps})
+
+
+def check_model_fits(algo: str, model, venv) -> None:
+    """A MAAC or PPO model only runs on worlds with the spaces it was trained on: say so, naming both."""
+    space = getattr(getattr(model, "model", model), "observation_space", None)
+    expected = venv.observation_space.shape[-1:] if algo == "ppo" else venv.observation_space.shape
+    if space is not None and algo in ("maac", "ppo") and tuple(space.shape) != tuple(expected):
+        raise HarnessError(f"the {algo} model takes observations of shape {tuple(space.shape)}, this world gives "
+                           f"{tuple(expected)} (n_agents x obs_dim): evaluate it on a world like the one it "
+                           "trained on (same n_agents, n_observed_resources, n_observed_blocks)")
 
 
 def load_for_predict(algo: str, path: str):

@@ -18,7 +18,6 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 MODELS = ROOT / "benchmarks" / "paper" / "models"
@@ -77,6 +76,8 @@ def train_command(run: Run) -> list[str]:
     if run.algo == "ddsa":
         cmd += ["-n", "1000"]
     folder = run_dir(run)
+    if folder.is_dir() and not (folder / f"{run.env}.zip").exists() and not list(folder.glob("rl_model_*_steps.zip")):
+        shutil.rmtree(folder)  # killed before its first checkpoint: nothing to resume (a CPFA GA resumes from its storage)
     if folder.is_dir() and not (folder / f"{run.env}.zip").exists() and list(folder.glob("rl_model_*_steps.zip")):
         cmd += ["--resume", str(folder.relative_to(ROOT))]  # a killed run: continue from its newest checkpoint
     elif folder.is_dir() and (folder / f"{run.env}.zip").exists():
@@ -147,8 +148,9 @@ def mean_ci(x) -> tuple[float, float]:
 
 
 def pm(x, digits: int = 1) -> str:
-    m, h = mean_ci(x)
-    return f"{m:.{digits}f} ± {h:.{digits}f}"
+    from maac_sb3.evaluate import _pm
+
+    return _pm(*mean_ci(x), digits)
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
@@ -203,9 +205,6 @@ def seeds_line(episodes: int = EPISODES, seed: int = SEED) -> str:
     return (f"{episodes} seeded {MAX_STEPS}-step episodes per cell (world seeds {seed}..{seed + episodes - 1}, the "
             "same for every controller), mean ± 95 % CI (Student t).")
 
-
-def ensure_numpy(x) -> np.ndarray:
-    return np.asarray(x, dtype=np.float64)
 
 
 def save_figure(fig, ax, name: str, ylabel: str | None = None, title: str | None = None) -> None:

@@ -80,6 +80,19 @@ class AtomicCheckpointCallback(CheckpointCallback):
         self.keep_buffers, self.on_save = keep_buffers, on_save
         self._buffers: list[str] = []
 
+    def _init_callback(self) -> None:
+        super()._init_callback()
+        import glob
+        import re
+
+        # buffers left by an earlier segment of a resumed run count towards keep_buffers too
+        found = []
+        for path in glob.glob(os.path.join(self.save_path, f"{self.name_prefix}_replay_buffer_*_steps.pkl")):
+            m = re.search(r"_(\d+)_steps\.pkl$", path)
+            if m:
+                found.append((int(m.group(1)), path))
+        self._buffers = [p for _, p in sorted(found)]
+
     def _on_step(self) -> bool:
         if self.n_calls % self.save_freq != 0:
             return True

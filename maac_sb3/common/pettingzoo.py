@@ -121,8 +121,6 @@ class PettingZooVecEnv(VecEnv):
         return [indices] if isinstance(indices, int) else indices
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        if attr_name == "render_mode":  # read by VecEnv.__init__ before the envs are stored
-            return [getattr(self.envs[i], "render_mode", None) for i in self._indices(indices)]
         return [getattr(self.envs[i], attr_name) for i in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:

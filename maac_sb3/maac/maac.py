@@ -163,6 +163,8 @@ class MAAC(OffPolicyAlgorithm):
              f"one of {POLICY_GRADIENTS}"),
             ("steps_per_update", self.steps_per_update,
              self.steps_per_update is None or int(self.steps_per_update) > 0, "None or an int > 0"),
+            ("gradient_steps", self.gradient_steps, self.steps_per_update is None or self.gradient_steps >= 1,
+             "an int >= 1 when steps_per_update is set (rounds per trigger; -1 needs steps_per_update=None)"),
             ("policy_max_grad_norm", self.policy_max_grad_norm, self.policy_max_grad_norm > 0, "a float > 0"),
             ("critic_max_grad_norm", self.critic_max_grad_norm,
              self.critic_max_grad_norm is None or self.critic_max_grad_norm > 0, "None or a float > 0"),
@@ -225,8 +227,8 @@ class MAAC(OffPolicyAlgorithm):
             return
         self.policy.set_training_mode(True)
         optimizers = [self.actor.optimizer, self.critic.optimizer]
-        self._update_learning_rate(self.actor.optimizer)
         if self.policy.critic_lr_schedule is not None:
+            self._update_learning_rate(self.actor.optimizer)
             update_learning_rate(self.critic.optimizer,
                                  self.policy.critic_lr_schedule(self._current_progress_remaining))
         else:

@@ -113,10 +113,14 @@ def test_cli_killed_training_resumes_from_its_last_checkpoint_with_its_replay_bu
     saved = sorted(int(p.name.split("_")[-2]) for p in run_dir.glob("rl_model_replay_buffer_*_steps.pkl"))
     assert len(saved) >= 2, "no checkpoint was written before the kill"
     last = saved[-1]
-    out = run("maac_sb3.train", "--algo", "maac", "--env", ENV, "-f", str(logs), "--eval-freq", "-1",
-              "--save-freq", "400", *SMALL, "-n", str(last + 400), "-params", "batch_size:64",
-              "learning_starts:64", "buffer_size:20000", "n_envs:4", "--resume", str(run_dir)).stdout
+    config = (run_dir / ENV / "config.yml").read_text()
+    # the same flags minus those that would change the run: it keeps its own hyperparameters and world
+    out = run("maac_sb3.train", "-f", str(logs), "--eval-freq", "-1", "--save-freq", "400", "-n", str(last + 400),
+              "--resume", str(run_dir)).stdout
     assert f"rl_model_replay_buffer_{last}_steps.pkl" in out
+    assert "Resuming with the run's hyperparameters" in out and "'n_envs': 4" in out
+    assert (run_dir / ENV / "config.yml").read_text() == config  # not overwritten
+    assert len(list(run_dir.glob("rl_model_replay_buffer_*_steps.pkl"))) <= 2  # the old segment's are pruned too
     assert f"Resuming at {last} of {last + 400} timesteps" in out
 
     from maac_sb3 import MAAC
@@ -147,3 +151,22 @@ def test_cli_enjoy_records_a_gif(tmp_path):
     out = run("maac_sb3.enjoy", "--algo", "ddsa", "-f", logs, "--env", ENV, "--gif", str(gif), "--max-steps", "20",
               "--every", "5", "--size", "120").stdout
     assert gif.read_bytes()[:6] in (b"GIF89a", b"GIF87a") and "4 frames" in out
+
+
+def test_cli_user_errors_are_one_line_not_a_traceback(tmp_path):
+    logs = str(tmp_path / "logs")
+    run("maac_sb3.train", "--algo", "ddsa", "--env", ENV, "-f", logs, "--eval-freq", "-1", *SMALL, "-n", "100")
+    for module, args in [
+        ("maac_sb3.train", ["--algo", "ddsa", "--env-kwargs", "n_agents:0", "-n", "10", "-f", logs]),
+        ("maac_sb3.evaluate", ["--algo", "ddsa", "-f", logs, "--env", ENV, "--env-kwargs", "n_agents:0"]),
+        ("maac_sb3.enjoy", ["--algo", "ddsa", "-f", logs, "--env", ENV, "--gif", str(tmp_path / "x.gif"),
+                            "--env-kwargs", "n_agents:0"]),
+        ("maac_sb3.train", ["--algo", "maac", "-params", "normalize:True", "-n", "10", "-f", logs]),
+        ("maac_sb3.train", ["--resume", f"{logs}/ddsa/{ENV}_1", "--env", "ForagingRandom-v0"]),
+        ("maac_sb3.evaluate", ["--algo", "ddsa", "-f", logs, "--env", ENV, "--load-last-checkpoint"]),
+    ]:
+        proc = run(module, *args, check=False, timeout=120)
+        assert proc.returncode != 0, (module, args)
+        assert "Traceback" not in proc.stderr, (module, args, proc.stderr[-2000:])
+        assert f"{module}: error:" in proc.stderr, (module, args, proc.stderr[-2000:])
+    assert "--load-last-checkpoint" in proc.stderr
