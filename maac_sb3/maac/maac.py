@@ -19,6 +19,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 
 from maac_sb3.common.contract import EnvContractError, check_spaces
+from maac_sb3.common.perf import flush_denormals
 from maac_sb3.maac.buffers import MAACReplayBuffer, MAACReplayBufferSamples
 from maac_sb3.maac.policies import (BatchMoments, MAACPolicy, PolicySample, actor_parameters_per_agent_clip,
                                     attention_entropy, batch_moments, sample_actions)
@@ -76,6 +77,8 @@ class MAAC(OffPolicyAlgorithm):
     :param uniform_warmup: act uniformly at random before ``learning_starts`` (SB3's habit); the reference
         acts with its untrained policies from the start (False)
     :param bf16: run the forward passes of the update under bfloat16 autocast (CPU AMX); off by default
+    :param flush_denormals: treat floats below 1.2e-38 as zero in every torch thread while updating (on by
+        default; see maac_sb3/common/perf.py: without it the critic's decaying weights slow rounds ~8x)
     :param replay_buffer_class: default :class:`MAACReplayBuffer` (it must store ``agent_rewards``)
     :param replay_buffer_kwargs: its extra arguments
     :param optimize_memory_usage: SB3's memory-saving buffer layout
@@ -116,6 +119,7 @@ class MAAC(OffPolicyAlgorithm):
         policy_gradient: str = "sampled",
         uniform_warmup: bool = False,
         bf16: bool = False,
+        flush_denormals: bool = True,
         replay_buffer_class: type[MAACReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         optimize_memory_usage: bool = False,
@@ -148,6 +152,7 @@ class MAAC(OffPolicyAlgorithm):
         self.policy_gradient = policy_gradient
         self.uniform_warmup = uniform_warmup
         self.bf16 = bf16
+        self.flush_denormals = flush_denormals
         self._pending_rounds = 0
         if _init_setup_model:
             self._setup_model()
@@ -221,6 +226,8 @@ class MAAC(OffPolicyAlgorithm):
         return contextlib.nullcontext()
 
     def train(self, gradient_steps: int, batch_size: int = 1024) -> None:
+        if getattr(self, "flush_denormals", True) and self.device.type == "cpu":
+            flush_denormals()
         if self.steps_per_update is not None:
             gradient_steps, self._pending_rounds = self._pending_rounds, 0
         if gradient_steps <= 0:
