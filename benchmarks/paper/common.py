@@ -54,8 +54,16 @@ RUN_LIST = [
 RUNS = {r.name: r for r in RUN_LIST}
 
 
+SAMPLED = ":sampled"  # "maac_semi:sampled": the model acting by sampling its policy instead of its argmax
+
+
+def base_name(name: str) -> str:
+    """The committed model a controller entry names (``maac_semi:sampled`` -> ``maac_semi``)."""
+    return name.removesuffix(SAMPLED)
+
+
 def model_path(name: str) -> Path:
-    return MODELS / f"{name}.zip"
+    return MODELS / f"{base_name(name)}.zip"
 
 
 def available(name: str) -> bool:
@@ -132,13 +140,16 @@ def record(name: str) -> dict:
 
 
 def evaluate(name: str, env_id: str, episodes: int = EPISODES, seed: int = SEED):
-    """The committed model ``name`` on ``episodes`` seeded 1000-step episodes of ``env_id``."""
+    """The committed model ``name`` on ``episodes`` seeded 1000-step episodes of ``env_id``.
+
+    MAAC acts by its argmax, as the reference implementation evaluates (and SB3's ``deterministic=True``);
+    ``<name>:sampled`` samples its policy instead, as it acted in training."""
     from maac_sb3.evaluate import evaluate as evaluate_model
 
-    run = RUNS[name]
+    run = RUNS[base_name(name)]
     # the training world's kwargs (e.g. max_steps 100) do not carry over: the test world is env_id as shipped
     return evaluate_model(run.algo, str(model_path(name)), None, env_id, episodes, MAX_STEPS, seed,
-                          progress=False)
+                          deterministic=not name.endswith(SAMPLED), progress=False)
 
 
 def mean_ci(x) -> tuple[float, float]:
@@ -170,7 +181,7 @@ def write_md(path: Path, title: str, lines: list[str]) -> str:
 
 
 def missing_note(names: list[str]) -> list[str]:
-    gone = [n for n in names if not available(n)]
+    gone = [n for n in dict.fromkeys(map(base_name, names)) if not available(n)]
     if not gone:
         return []
     return ["", "**Not yet trained** (no committed model): " + ", ".join(
@@ -180,7 +191,7 @@ def missing_note(names: list[str]) -> list[str]:
 def provenance(names: list[str]) -> list[str]:
     """One line per model: its budget, wall time and machine, from its manifest."""
     lines = ["", "Models (benchmarks/paper/models/, each with its manifest):", ""]
-    for n in names:
+    for n in dict.fromkeys(map(base_name, names)):
         if not available(n):
             continue
         m = record(n).get("manifest", {})

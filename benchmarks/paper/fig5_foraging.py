@@ -13,8 +13,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common as C  # noqa: E402
 
-MODELS = {"MAAC": "maac_semi", "CPFA": "cpfa_semi", "DDSA": "ddsa"}
-COLORS = {"MAAC": "tab:orange", "CPFA": "tab:green", "DDSA": "tab:blue"}  # the paper's colours
+MODELS = {"MAAC": "maac_semi", "MAAC sampled": "maac_semi" + C.SAMPLED, "CPFA": "cpfa_semi", "DDSA": "ddsa"}
+COLORS = {"MAAC": "tab:orange", "MAAC sampled": "tab:brown", "CPFA": "tab:green", "DDSA": "tab:blue"}  # the paper's colours
 ENV = C.LAYOUT_IDS["semi-clustered"]
 
 

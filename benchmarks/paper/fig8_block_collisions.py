@@ -14,8 +14,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common as C  # noqa: E402
 
-MODELS = {"DDSA": "ddsa", "CPFA": "cpfa_blocks", "MAAC": "maac_blocks"}
-COLORS = {"DDSA": "tab:pink", "CPFA": "tab:blue", "MAAC": "tab:green"}  # the paper's colours
+MODELS = {"DDSA": "ddsa", "CPFA": "cpfa_blocks", "MAAC": "maac_blocks", "MAAC sampled": "maac_blocks" + C.SAMPLED}
+COLORS = {"DDSA": "tab:pink", "CPFA": "tab:blue", "MAAC": "tab:green", "MAAC sampled": "yellowgreen"}  # the paper's colours
 PAPER_FEWER = {"DDSA": 43.9, "CPFA": 50.93}
 
 

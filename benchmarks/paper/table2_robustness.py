@@ -16,7 +16,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common as C  # noqa: E402
 
-MODELS = {"MAAC": "maac_semi", "CPFA": "cpfa_semi", "DDSA": "ddsa"}
+MODELS = {"MAAC": "maac_semi", "MAAC sampled": "maac_semi" + C.SAMPLED, "CPFA": "cpfa_semi", "DDSA": "ddsa"}
 PAPER = {"MAAC": {"random": 145.67, "semi-clustered": 133.58, "clustered": 118.5},
          "CPFA": {"random": 57.7, "semi-clustered": 73.89, "clustered": 51.22}}
 
