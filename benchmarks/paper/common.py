@@ -22,8 +22,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 MODELS = ROOT / "benchmarks" / "paper" / "models"
 RESULTS = ROOT / "benchmarks" / "results" / "paper"
-RUNS_DIR = ROOT / "runs" / "paper"  # training folders (git-ignored: checkpoints and replay buffers are large)
-RUNS_REL = Path("runs") / "paper"  # as the commands name it (relative to the repository root, their cwd)
+RUNS_REL = Path("runs") / "paper"  # training folders, git-ignored (checkpoints and buffers are large); as the commands name it (relative to the repository root, their cwd)
 EPISODES = 20  # the paper averages 10; the issue asks for at least 20
 SEED = 1000  # evaluation world seeds 1000..1019, never used in training (training uses seed + i, GA its own)
 MAX_STEPS = 1000  # the paper's test episodes
@@ -40,6 +39,9 @@ class Run:
     env: str
     note: str
     seed: int = 0
+    env_kwargs: tuple[str, ...] = ()  # --env-kwargs on top of the hyperparameter file's (ablations)
+    budget: int | None = None  # -n; None: the hyperparameter file's (the paper's scale)
+    folder: str = str(RUNS_REL)  # the log folder (-f), relative to the repository root
 
 
 RUN_LIST = [
@@ -71,26 +73,29 @@ def available(name: str) -> bool:
 
 
 def run_dir(run: Run) -> Path:
-    return RUNS_DIR / run.algo / f"{run.env}_1"
+    return ROOT / run.folder / run.algo / f"{run.env}_1"
 
 
 def train_command(run: Run) -> list[str]:
-    cmd = [sys.executable, "-m", "maac_sb3.train", "--algo", run.algo, "--env", run.env, "-f", str(RUNS_REL),
-           "--seed", str(run.seed), "-tb", str(RUNS_REL / "tb"), "--eval-freq", "-1"]
+    """The documented CLI for ``run``: a fresh start, ``--resume`` for a killed one, [] for a finished one."""
+    folder = run_dir(run)
+    if folder.is_dir() and (folder / f"{run.env}.zip").exists():
+        return []  # finished
+    cmd = [sys.executable, "-m", "maac_sb3.train", "--algo", run.algo, "--env", run.env, "-f", run.folder,
+           "--seed", str(run.seed), "-tb", str(Path(run.folder) / "tb"), "--eval-freq", "-1"]
+    if run.budget is not None:
+        cmd += ["-n", str(run.budget)]
     if run.algo == "maac":
         cmd += ["--save-freq", "100000"]
     if run.algo == "cpfa":
-        cmd += ["--storage", str(RUNS_REL / f"{run.name}.log"), "--study-name", run.name]
+        cmd += ["--storage", str(Path(run.folder) / f"{run.name}.log"), "--study-name", run.name]
     if run.algo == "ddsa":
         cmd += ["-n", "1000"]
-    folder = run_dir(run)
-    if folder.is_dir() and not (folder / f"{run.env}.zip").exists() and not list(folder.glob("rl_model_*_steps.zip")):
+    if folder.is_dir() and not list(folder.glob("rl_model_*_steps.zip")):
         shutil.rmtree(folder)  # killed before its first checkpoint: nothing to resume (a CPFA GA resumes from its storage)
-    if folder.is_dir() and not (folder / f"{run.env}.zip").exists() and list(folder.glob("rl_model_*_steps.zip")):
-        cmd += ["--resume", str(folder.relative_to(ROOT))]  # a killed run: continue from its newest checkpoint
-    elif folder.is_dir() and (folder / f"{run.env}.zip").exists():
-        return []  # finished
-    return cmd
+    if folder.is_dir():  # a killed run: continue from its newest checkpoint with the world it started with
+        return cmd + ["--resume", str(folder.relative_to(ROOT))]
+    return cmd + (["--env-kwargs", *run.env_kwargs] if run.env_kwargs else [])
 
 
 def train(name: str) -> None:
@@ -107,7 +112,7 @@ def learning_curve(run: Run) -> list[dict]:
     """``foraging/collected`` and ``rollout/ep_rew_mean`` per logged step, from the run's TensorBoard log."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    tb_root = RUNS_DIR / "tb" / run.env
+    tb_root = ROOT / run.folder / "tb" / run.env
     tag_runs = sorted(tb_root.glob(f"{run.algo.upper()}_*")) if tb_root.is_dir() else []
     rows: dict[int, dict] = {}
     for folder in tag_runs:

@@ -1,0 +1,98 @@
+"""Why MAAC falls behind on 1000-step episodes: short MAAC runs that change one thing, against the paper's run.
+
+    python benchmarks/paper/ablations.py                       # evaluate the ablations trained so far
+    python benchmarks/paper/ablations.py --train horizon_1000  # train (or resume) one first, then evaluate
+
+Each ablation is maac on ForagingSemiClustered-v0 with the paper's hyperparameters and one change, trained for
+BUDGET transitions into runs/paper/ablations/<name>/ (git-ignored; it resumes from its last checkpoint like the
+paper runs). It is compared with the paper run's own checkpoint at the same budget (runs/paper/maac/
+ForagingSemiClustered-v0_1/rl_model_<N>_steps.zip, from ``reproduce.py --retrain maac_semi``), both acting by
+argmax and by sampling, on the evaluation seeds of every experiment (nothing is tuned on them: each ablation is
+one fixed run). Writes benchmarks/results/paper/ablations.{md,csv}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common as C  # noqa: E402
+
+from maac_sb3.evaluate import evaluate as evaluate_model  # noqa: E402
+
+BUDGET = 500_000
+ENV = C.LAYOUT_IDS["semi-clustered"]
+ABLATIONS = {
+    "horizon_1000": ("1000-step training episodes (the test length) instead of 100", ("max_steps:1000",)),
+    "share_detections": ("agents share what they sense (the paper's text; our default is off)",
+                         ("share_detections:True",)),
+    "no_distance_reward": ("no distance shaping (r_dis 0)", ("r_dis:0.0",)),
+}
+
+
+def ablation_run(name: str) -> C.Run:
+    return C.Run(name, "maac", ENV, ABLATIONS[name][0], env_kwargs=ABLATIONS[name][1], budget=BUDGET,
+                 folder=str(C.RUNS_REL / "ablations" / name))
+
+
+def final_model(run: C.Run) -> Path | None:
+    path = C.run_dir(run) / f"{run.env}.zip"
+    return path if path.exists() else None
+
+
+def baseline_checkpoint() -> Path | None:
+    """The paper run's checkpoint nearest BUDGET transitions, or None before it got there."""
+    found = {int(re.search(r"_(\d+)_steps", p.name).group(1)): p
+             for p in C.run_dir(C.RUNS["maac_semi"]).glob("rl_model_*_steps.zip")}
+    near = [k for k in found if abs(k - BUDGET) <= 1000]
+    return found[near[0]] if near else None
+
+
+def evaluate(path: Path, deterministic: bool, episodes: int) -> dict:
+    res = evaluate_model("maac", str(path), None, ENV, episodes, C.MAX_STEPS, C.SEED, deterministic=deterministic,
+                         progress=False)
+    return {"at_100": res.collected_at[:, 0], "at_1000": res.collected_at[:, -1],
+            "agent_collisions": res.agent_collisions}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--train", nargs="*", default=[], metavar="NAME", help=f"train these first: {', '.join(ABLATIONS)}")
+    p.add_argument("--episodes", type=int, default=C.EPISODES)
+    args = p.parse_args()
+    for name in args.train:
+        if name not in ABLATIONS:
+            raise SystemExit(f"ablations.py: error: unknown ablation {name!r}; valid: {', '.join(ABLATIONS)}")
+        cmd = C.train_command(ablation_run(name))
+        if cmd:
+            print("$ python", " ".join(cmd[1:]), flush=True)
+            subprocess.run(cmd, check=True, cwd=C.ROOT)
+    models = {"paper schedule (maac_semi's checkpoint)": baseline_checkpoint()}
+    models.update({f"{name}: {ABLATIONS[name][0]}": final_model(ablation_run(name)) for name in ABLATIONS})
+    ddsa = C.evaluate("ddsa", ENV, args.episodes)
+    lines = [f"MAAC on {ENV}, {BUDGET:,} training transitions each, the paper's hyperparameters plus one change. "
+             + C.seeds_line(args.episodes), "",
+             f"DDSA on the same seeds: {C.pm(ddsa.collected_at[:, 0])} by step 100, {C.pm(ddsa.collected_at[:, -1])} "
+             "by step 1000.", "",
+             "| run | argmax by 100 | argmax by 1000 | sampled by 100 | sampled by 1000 | sampled agent collisions |",
+             "|---|---:|---:|---:|---:|---:|"]
+    rows = []
+    for label, path in models.items():
+        if path is None:
+            lines.append(f"| {label} | not trained | | | | |")
+            continue
+        a, s = evaluate(path, True, args.episodes), evaluate(path, False, args.episodes)
+        lines.append(f"| {label} | {C.pm(a['at_100'])} | {C.pm(a['at_1000'])} | {C.pm(s['at_100'])} | "
+                     f"{C.pm(s['at_1000'])} | {C.pm(s['agent_collisions'])} |")
+        rows.append({"run": label, **{f"argmax_{k}": round(float(v.mean()), 2) for k, v in a.items()},
+                     **{f"sampled_{k}": round(float(v.mean()), 2) for k, v in s.items()}})
+    C.write_csv(C.RESULTS / "ablations.csv", rows)
+    print(C.write_md(C.RESULTS / "ablations.md", "MAAC ablations on semi-clustered", lines))
+
+
+if __name__ == "__main__":
+    main()
