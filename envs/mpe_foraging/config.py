@@ -67,7 +67,7 @@ class ForagingConfig:
     share_detections: bool = False  # paper: agents pass each other what they detect
     # --- reward (paper eq. 5 and 6) -------------------------------------------------------------------
     r_coll: float = -3.0
-    r_dis: float = -0.5
+    r_dis: float = -0.1  # per m: the paper's -0.5 per MPE unit of distance (1 unit = 5 m), as its code computes it
     r_hold: float = 5.0
     r_dep: float = 5.0
     hold_reward: str = "pickup"  # pickup: pick-up events (paper code); holding: agents holding (literal eq. 6)

@@ -78,7 +78,7 @@ def test_defaults_follow_the_paper():
     assert c.arena_half_size_m == 5.0 and c.sensing_radius_m == pytest.approx(10 * c.agent_radius_m)
     assert c.max_speed_per_step_m == 0.2 and make_config(action_mode="velocity").max_speed_per_step_m == 0.17
     assert c.max_speed_m_s == pytest.approx(2.0)
-    assert (c.r_coll, c.r_dis, c.r_hold, c.r_dep) == (-3.0, -0.5, 5.0, 5.0)
+    assert (c.r_coll, c.r_dis, c.r_hold, c.r_dep) == (-3.0, -0.1, 5.0, 5.0)
 
 
 def test_frozen_and_replace():
