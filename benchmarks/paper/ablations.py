@@ -5,7 +5,7 @@
 
 Each ablation is maac on ForagingSemiClustered-v0 with the paper's hyperparameters and one change, trained for
 BUDGET transitions into runs/paper/ablations/<name>/ (git-ignored; it resumes from its last checkpoint like the
-paper runs). It is compared with the paper run's own checkpoint at the same budget (runs/paper/maac/
+paper runs). Its checkpoint at BUDGET is compared with the paper run's own at the same budget (runs/paper/maac/
 ForagingSemiClustered-v0_1/rl_model_<N>_steps.zip, from ``reproduce.py --retrain maac_semi``), both acting by
 argmax and by sampling, on the evaluation seeds of every experiment (nothing is tuned on them: each ablation is
 one fixed run). Writes benchmarks/results/paper/ablations.{md,csv}.
@@ -27,6 +27,8 @@ from maac_sb3.evaluate import evaluate as evaluate_model  # noqa: E402
 BUDGET = 500_000
 ENV = C.LAYOUT_IDS["semi-clustered"]
 ABLATIONS = {
+    "r_dis_per_metre": ("distance shaping -0.5 per metre (5x the paper's; this world's default until the units fix)",
+                        ("r_dis:-0.5",)),
     "horizon_1000": ("1000-step training episodes (the test length) instead of 100", ("max_steps:1000",)),
     "share_detections": ("agents share what they sense (the paper's text; our default is off)",
                          ("share_detections:True",)),
@@ -39,15 +41,9 @@ def ablation_run(name: str) -> C.Run:
                  folder=str(C.RUNS_REL / "ablations" / name))
 
 
-def final_model(run: C.Run) -> Path | None:
-    path = C.run_dir(run) / f"{run.env}.zip"
-    return path if path.exists() else None
-
-
-def baseline_checkpoint() -> Path | None:
-    """The paper run's checkpoint nearest BUDGET transitions, or None before it got there."""
-    found = {int(re.search(r"_(\d+)_steps", p.name).group(1)): p
-             for p in C.run_dir(C.RUNS["maac_semi"]).glob("rl_model_*_steps.zip")}
+def at_budget(run: C.Run) -> Path | None:
+    """The run's checkpoint at BUDGET transitions (to within one vector step), or None before it got there."""
+    found = {int(re.search(r"_(\d+)_steps", p.name).group(1)): p for p in C.run_dir(run).glob("rl_model_*_steps.zip")}
     near = [k for k in found if abs(k - BUDGET) <= 1000]
     return found[near[0]] if near else None
 
@@ -71,8 +67,8 @@ def main() -> None:
         if cmd:
             print("$ python", " ".join(cmd[1:]), flush=True)
             subprocess.run(cmd, check=True, cwd=C.ROOT)
-    models = {"paper schedule (maac_semi's checkpoint)": baseline_checkpoint()}
-    models.update({f"{name}: {ABLATIONS[name][0]}": final_model(ablation_run(name)) for name in ABLATIONS})
+    models = {"maac_semi (the paper's run, its checkpoint)": at_budget(C.RUNS["maac_semi"])}
+    models.update({f"{name}: {ABLATIONS[name][0]}": at_budget(ablation_run(name)) for name in ABLATIONS})
     ddsa = C.evaluate("ddsa", ENV, args.episodes)
     lines = [f"MAAC on {ENV}, {BUDGET:,} training transitions each, the paper's hyperparameters plus one change. "
              + C.seeds_line(args.episodes), "",
