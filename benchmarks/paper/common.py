@@ -94,7 +94,7 @@ def train_command(run: Run) -> list[str]:
     if folder.is_dir() and not list(folder.glob("rl_model_*_steps.zip")):
         shutil.rmtree(folder)  # killed before its first checkpoint: nothing to resume (a CPFA GA resumes from its storage)
     if folder.is_dir():  # a killed run: continue from its newest checkpoint with the world it started with
-        return cmd + ["--resume", str(folder.relative_to(ROOT))]
+        return cmd + ["--resume", str(Path(run.folder) / run.algo / folder.name)]  # as -f names it
     return cmd + (["--env-kwargs", *run.env_kwargs] if run.env_kwargs else [])
 
 

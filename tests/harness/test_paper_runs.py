@@ -1,0 +1,55 @@
+"""benchmarks/paper/common.py: a paper run starts fresh, resumes a killed run from its checkpoint, or is done."""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks" / "paper"))
+import common as C  # noqa: E402
+
+
+@pytest.fixture
+def run(tmp_path):
+    return C.Run("ablation", "maac", "ForagingSemiClustered-v0", "test", env_kwargs=("max_steps:1000",),
+                 budget=500_000, folder=str(tmp_path / "runs"))
+
+
+def flag(cmd, name):
+    return cmd[cmd.index(name) + 1] if name in cmd else None
+
+
+def test_fresh_run_names_its_budget_and_world(run):
+    cmd = C.train_command(run)
+    assert cmd[1:3] == ["-m", "maac_sb3.train"]
+    assert flag(cmd, "-n") == "500000" and flag(cmd, "--env-kwargs") == "max_steps:1000"
+    assert flag(cmd, "--save-freq") == "100000" and "--resume" not in cmd
+
+
+def test_killed_run_resumes_from_its_folder_with_its_own_world(run):
+    folder = C.run_dir(run)
+    folder.mkdir(parents=True)
+    (folder / "rl_model_100000_steps.zip").write_bytes(b"")
+    cmd = C.train_command(run)
+    assert Path(flag(cmd, "--resume")) == folder
+    assert "--env-kwargs" not in cmd  # maac_sb3.train refuses to change a resumed run's world
+
+
+def test_run_killed_before_its_first_checkpoint_starts_over(run):
+    folder = C.run_dir(run)
+    folder.mkdir(parents=True)
+    (folder / "config.yml").write_text("")
+    cmd = C.train_command(run)
+    assert "--resume" not in cmd and not folder.exists()
+
+
+def test_finished_run_is_not_retrained(run):
+    folder = C.run_dir(run)
+    folder.mkdir(parents=True)
+    (folder / f"{run.env}.zip").write_bytes(b"")
+    assert C.train_command(run) == []
+
+
+def test_sampled_entries_name_the_same_model():
+    assert C.model_path("maac_semi" + C.SAMPLED) == C.model_path("maac_semi")
+    assert C.base_name("maac_semi" + C.SAMPLED) == "maac_semi"
