@@ -8,7 +8,8 @@ BUDGET transitions into runs/paper/ablations/<name>/ (git-ignored; it resumes fr
 paper runs). Its checkpoint at BUDGET is compared with the paper run's own at the same budget (runs/paper/maac/
 ForagingSemiClustered-v0_1/rl_model_<N>_steps.zip, from ``reproduce.py --retrain maac_semi``), both acting by
 argmax and by sampling, on the evaluation seeds of every experiment (nothing is tuned on them: each ablation is
-one fixed run). Writes benchmarks/results/paper/ablations.{md,csv}.
+one fixed run). A test episode keeps what the ablation changed in the robots' observation (shared detections),
+not its training episodes' length or reward. Writes benchmarks/results/paper/ablations.{md,csv}.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common as C  # noqa: E402
 
-from maac_sb3.evaluate import evaluate as evaluate_model  # noqa: E402
+from maac_sb3.evaluate import evaluate as evaluate_model, parse_env_kwargs  # noqa: E402
 
 BUDGET = 500_000
 ENV = C.LAYOUT_IDS["semi-clustered"]
@@ -48,9 +49,16 @@ def at_budget(run: C.Run) -> Path | None:
     return found[near[0]] if near else None
 
 
-def evaluate(path: Path, deterministic: bool, episodes: int) -> dict:
-    res = evaluate_model("maac", str(path), None, ENV, episodes, C.MAX_STEPS, C.SEED, deterministic=deterministic,
-                         progress=False)
+def test_world(run: C.Run) -> dict:
+    """The ablation's world changes that a test episode keeps: what the robots observe (shared detections), not
+    the training episodes' length (tests are 1000 steps) and not the reward (tests count resources)."""
+    kwargs = parse_env_kwargs(list(run.env_kwargs))
+    return {k: v for k, v in kwargs.items() if k != "max_steps" and not k.startswith("r_")}
+
+
+def evaluate(path: Path, deterministic: bool, episodes: int, env_kwargs: dict) -> dict:
+    res = evaluate_model("maac", str(path), None, ENV, episodes, C.MAX_STEPS, C.SEED, env_kwargs=env_kwargs,
+                         deterministic=deterministic, progress=False)
     return {"at_100": res.collected_at[:, 0], "at_1000": res.collected_at[:, -1],
             "agent_collisions": res.agent_collisions}
 
@@ -67,8 +75,9 @@ def main() -> None:
         if cmd:
             print("$ python", " ".join(cmd[1:]), flush=True)
             subprocess.run(cmd, check=True, cwd=C.ROOT)
-    models = {"maac_semi (the paper's run, its checkpoint)": at_budget(C.RUNS["maac_semi"])}
-    models.update({f"{name}: {ABLATIONS[name][0]}": at_budget(ablation_run(name)) for name in ABLATIONS})
+    models = {"maac_semi (the paper's run, its checkpoint)": (at_budget(C.RUNS["maac_semi"]), {})}
+    models.update({f"{name}: {ABLATIONS[name][0]}": (at_budget(ablation_run(name)), test_world(ablation_run(name)))
+                   for name in ABLATIONS})
     ddsa = C.evaluate("ddsa", ENV, args.episodes)
     lines = [f"MAAC on {ENV}, {BUDGET:,} training transitions each, the paper's hyperparameters plus one change. "
              + C.seeds_line(args.episodes), "",
@@ -77,11 +86,11 @@ def main() -> None:
              "| run | argmax by 100 | argmax by 1000 | sampled by 100 | sampled by 1000 | sampled agent collisions |",
              "|---|---:|---:|---:|---:|---:|"]
     rows = []
-    for label, path in models.items():
+    for label, (path, world) in models.items():
         if path is None:
             lines.append(f"| {label} | not trained | | | | |")
             continue
-        a, s = evaluate(path, True, args.episodes), evaluate(path, False, args.episodes)
+        a, s = evaluate(path, True, args.episodes, world), evaluate(path, False, args.episodes, world)
         lines.append(f"| {label} | {C.pm(a['at_100'])} | {C.pm(a['at_1000'])} | {C.pm(s['at_100'])} | "
                      f"{C.pm(s['at_1000'])} | {C.pm(s['agent_collisions'])} |")
         rows.append({"run": label, **{f"argmax_{k}": round(float(v.mean()), 2) for k, v in a.items()},

@@ -2,6 +2,7 @@
 
     python benchmarks/paper/maac_horizon_diagnostic.py                      # the committed maac_semi
     python benchmarks/paper/maac_horizon_diagnostic.py --model PATH.zip --label ckpt_500k --out NAME
+        [--env-kwargs share_detections:True]
 
 MAAC trains on 100-step episodes (the paper's schedule) and is tested on 1000-step ones. This runs the model,
 both as the reference evaluates it (argmax) and sampling its policy, and DDSA on ForagingSemiClustered-v0
@@ -25,6 +26,7 @@ import common as C  # noqa: E402
 from maac_sb3.common import ForagingVecEnv  # noqa: E402
 from maac_sb3.common.evaluation import seed_worlds  # noqa: E402
 from maac_sb3.scripted import DDSA  # noqa: E402
+from maac_sb3.evaluate import parse_env_kwargs  # noqa: E402
 from maac_sb3.zoo import load_for_predict  # noqa: E402
 from mpe_foraging import ObservationLayout  # noqa: E402
 
@@ -32,9 +34,9 @@ ENV_ID = "ForagingSemiClustered-v0"
 WINDOW = 100
 
 
-def trace(model, action_mode: str, episodes: int, deterministic: bool) -> list[dict]:
+def trace(model, action_mode: str, episodes: int, deterministic: bool, **world) -> list[dict]:
     """One row per 100-step window, averaged over ``episodes`` seeded worlds and their robots."""
-    env = ForagingVecEnv(episodes, ENV_ID, action_mode=action_mode, max_steps=C.MAX_STEPS)
+    env = ForagingVecEnv(episodes, ENV_ID, action_mode=action_mode, max_steps=C.MAX_STEPS, **world)
     cfg = env.config
     layout = ObservationLayout.from_config(cfg)
     seed_worlds(env, C.SEED + np.arange(episodes))
@@ -75,12 +77,15 @@ def main() -> None:
     p.add_argument("--label", default="maac_semi")
     p.add_argument("--out", default="maac_horizon")
     p.add_argument("--episodes", type=int, default=C.EPISODES)
+    p.add_argument("--env-kwargs", nargs="*", metavar="KEY:VALUE", default=[],
+                   help="what the model's world observes differently, e.g. share_detections:True")
     args = p.parse_args()
+    world = parse_env_kwargs(args.env_kwargs)
     if not Path(args.model).exists():
         raise SystemExit(f"maac_horizon_diagnostic.py: error: --model {args.model} does not exist")
     maac = load_for_predict("maac", args.model)
-    runs = {f"{args.label} argmax": trace(maac, "discrete", args.episodes, True),
-            f"{args.label} sampled": trace(maac, "discrete", args.episodes, False),
+    runs = {f"{args.label} argmax": trace(maac, "discrete", args.episodes, True, **world),
+            f"{args.label} sampled": trace(maac, "discrete", args.episodes, False, **world),
             "DDSA": trace(DDSA(ForagingVecEnv(1, ENV_ID, action_mode="velocity")), "velocity", args.episodes, True)}
     lines = [f"{args.episodes} seeded 1000-step episodes of {ENV_ID} (world seeds {C.SEED}..{C.SEED + args.episodes - 1}); "
              f"every column is a mean over the {WINDOW}-step window, the worlds and their robots. "
