@@ -520,6 +520,8 @@ def write_manifest(run_dir: str, algo: str, env_id: str, seed, budget: int, mode
         manifest["segments"].append(segment)
     manifest["timesteps"] = int(getattr(model, "num_timesteps", 0))
     manifest["wall_seconds_total"] = round(sum(s["wall_seconds"] or 0 for s in manifest["segments"]), 1)
-    with open(path, "w") as f:
+    tmp = path + ".part"  # whole or not at all: a run killed mid-write must still resume
+    with open(tmp, "w") as f:
         json.dump(manifest, f, indent=1)
+    os.replace(tmp, path)
     return manifest

@@ -43,3 +43,27 @@ def test_ppo_view_marks_time_limits_and_keeps_the_final_metrics():
         _, _, dones, infos = env.step(np.random.default_rng(0).integers(0, 5, 12))
     assert dones.all()
     assert all(i["TimeLimit.truncated"] and i["step"] == 30 and "terminal_observation" in i for i in infos)
+
+
+def test_manifest_survives_a_kill_mid_write(tmp_path, monkeypatch):
+    """The manifest is replaced whole: a run killed while writing it keeps the last one and still resumes."""
+    import json
+
+    from maac_sb3 import zoo
+
+    class Model:
+        num_timesteps = 400
+
+    first = zoo.write_manifest(str(tmp_path), "maac", "ForagingSemiClustered-v0", 0, 800, Model(), 0.0)
+
+    def killed(obj, f, **kwargs):
+        f.write('{"algo": "ma')  # half a file, then the process dies
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(json, "dump", killed)
+    with pytest.raises(KeyboardInterrupt):
+        zoo.write_manifest(str(tmp_path), "maac", "ForagingSemiClustered-v0", 0, 800, Model(), 0.0)
+    monkeypatch.undo()
+    assert json.loads((tmp_path / "manifest.json").read_text()) == first
+    again = zoo.write_manifest(str(tmp_path), "maac", "ForagingSemiClustered-v0", 0, 800, Model(), 0.0)
+    assert again["timesteps"] == 400 and len(again["segments"]) == 1

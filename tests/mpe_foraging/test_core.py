@@ -8,6 +8,8 @@ from mpe_foraging.observation import ObservationLayout
 from .helpers import scene
 from .reference import reference_observe, reference_step
 
+R_DIS = make_config().r_dis  # the distance weight (docs/environment.md, Reward)
+
 NOOP, PX, MX, PY, MY = range(5)
 
 
@@ -117,8 +119,8 @@ def test_reward_hand_computed_empty_and_holding():
     # agent 0 empty, nearest resource 0.5 m away; agent 1 holding at 3 m from the nest; no contacts
     w = scene([[2.0, 0.0], [0.0, -3.0]], resources=[[2.5, 0.0]], held=[-1, 1], contact_force=0.0)
     res = run(w, NOOP)
-    assert res.rewards[0, 0] == pytest.approx(-0.5 * 0.5, abs=1e-5)
-    assert res.rewards[0, 1] == pytest.approx(-0.5 * 3.0, abs=1e-5)
+    assert res.rewards[0, 0] == pytest.approx(R_DIS * 0.5, abs=1e-5)
+    assert res.rewards[0, 1] == pytest.approx(R_DIS * 3.0, abs=1e-5)
 
 
 def test_reward_pickup_event_is_shared():
@@ -126,13 +128,13 @@ def test_reward_pickup_event_is_shared():
     res = run(w, NOOP)
     assert res.pickups[0] == 1
     d1 = np.linalg.norm(np.array([4.0, 4.0]) - np.array([0.0, -3.0]))
-    assert res.rewards[0, 0] == pytest.approx(-0.5 * 2.0 + 5.0, abs=1e-4)  # now holding: distance to the nest
-    assert res.rewards[0, 1] == pytest.approx(-0.5 * d1 + 5.0, abs=1e-4)
+    assert res.rewards[0, 0] == pytest.approx(R_DIS * 2.0 + 5.0, abs=1e-4)  # now holding: distance to the nest
+    assert res.rewards[0, 1] == pytest.approx(R_DIS * d1 + 5.0, abs=1e-4)
     # literal eq. 6 reading: +5 per agent holding, on every step
     w = scene([[2.0, 0.0]], resources=[[2.05, 0.0], [4.0, 4.0]], hold_reward="holding")
     run(w, NOOP)
     res = run(w, NOOP)
-    assert res.rewards[0, 0] == pytest.approx(-0.5 * 2.0 + 5.0, abs=1e-4)
+    assert res.rewards[0, 0] == pytest.approx(R_DIS * 2.0 + 5.0, abs=1e-4)
 
 
 def test_reward_deposit_and_collision():
@@ -140,9 +142,9 @@ def test_reward_deposit_and_collision():
     res = run(w, NOOP)
     d = np.linalg.norm(np.array([4.0, 4.0]) - w.state.pos[0], axis=1)
     assert res.deposits[0] == 1
-    assert res.rewards[0, 0] == pytest.approx(-0.5 * d[0] + 5.0, abs=1e-4)
-    assert res.rewards[0, 1] == pytest.approx(-3.0 - 0.5 * d[1] + 5.0, abs=1e-4)
-    assert res.rewards[0, 2] == pytest.approx(-3.0 - 0.5 * d[2] + 5.0, abs=1e-4)
+    assert res.rewards[0, 0] == pytest.approx(R_DIS * d[0] + 5.0, abs=1e-4)
+    assert res.rewards[0, 1] == pytest.approx(-3.0 + R_DIS * d[1] + 5.0, abs=1e-4)
+    assert res.rewards[0, 2] == pytest.approx(-3.0 + R_DIS * d[2] + 5.0, abs=1e-4)
 
 
 def test_no_resource_left_means_no_distance_term():
