@@ -34,12 +34,14 @@ ABLATIONS = {
     "share_detections": ("agents share what they sense (the paper's text; our default is off)",
                          ("share_detections:True",)),
     "no_distance_reward": ("no distance shaping (r_dis 0)", ("r_dis:0.0",)),
+    "seed_1": ("nothing: the paper's run with training seed 1 (how much a seed moves the numbers)", ()),
 }
+SEEDS = {"seed_1": 1}  # training seed of an ablation (default 0, maac_semi's)
 
 
 def ablation_run(name: str) -> C.Run:
-    return C.Run(name, "maac", ENV, ABLATIONS[name][0], env_kwargs=ABLATIONS[name][1], budget=BUDGET,
-                 folder=str(C.RUNS_REL / "ablations" / name))
+    return C.Run(name, "maac", ENV, ABLATIONS[name][0], seed=SEEDS.get(name, 0), env_kwargs=ABLATIONS[name][1],
+                 budget=BUDGET, folder=str(C.RUNS_REL / "ablations" / name))
 
 
 def at_budget(run: C.Run) -> Path | None:
