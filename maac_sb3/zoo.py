@@ -35,7 +35,7 @@ from maac_sb3.common.callbacks import AtomicCheckpointCallback, ForagingMetricsC
 from maac_sb3.common.vec_env import ForagingVecEnv, config_for
 from maac_sb3.maac import MAAC
 from maac_sb3.scripted import CPFA, DDSA
-from mpe_foraging import ENV_IDS
+from mpe_foraging import ENV_IDS, ForagingConfig
 
 ALGORITHMS = ("maac", "cpfa", "ddsa", "ppo")
 SCRIPTED = ("cpfa", "ddsa")
@@ -489,6 +489,22 @@ def machine() -> dict[str, Any]:
             "cuda": th.cuda.is_available(), "python": platform.python_version()}
 
 
+def training_world(model) -> dict | None:
+    """Every field of the ForagingConfig ``model`` trains in, or None when its env does not show one."""
+    import dataclasses
+
+    env = model.get_env() if hasattr(model, "get_env") else None
+    for _ in range(10):  # through SB3 / SuperSuit wrappers down to a ForagingVecEnv (or a scripted model's own)
+        config = getattr(env, "config", None)
+        if isinstance(config, ForagingConfig):
+            return dataclasses.asdict(config)
+        env = getattr(env, "venv", None) or getattr(env, "env", None)
+        if env is None:
+            break
+    config = getattr(model, "config", None)
+    return dataclasses.asdict(config) if isinstance(config, ForagingConfig) else None
+
+
 def write_manifest(run_dir: str, algo: str, env_id: str, seed, budget: int, model, started: float | None) -> dict:
     """``<run_dir>/manifest.json``: command, seed, budget, timesteps reached, wall time and machine of every
     training segment of the run (a resumed run appends a segment)."""
@@ -519,6 +535,9 @@ def write_manifest(run_dir: str, algo: str, env_id: str, seed, budget: int, mode
     else:
         manifest["segments"].append(segment)
     manifest["timesteps"] = int(getattr(model, "num_timesteps", 0))
+    world = training_world(model)
+    if world is not None:  # every field of the world it trained in, defaults included (they may change later)
+        manifest["world"] = world
     manifest["wall_seconds_total"] = round(sum(s["wall_seconds"] or 0 for s in manifest["segments"]), 1)
     tmp = path + ".part"  # whole or not at all: a run killed mid-write must still resume
     with open(tmp, "w") as f:

@@ -67,3 +67,20 @@ def test_manifest_survives_a_kill_mid_write(tmp_path, monkeypatch):
     assert json.loads((tmp_path / "manifest.json").read_text()) == first
     again = zoo.write_manifest(str(tmp_path), "maac", "ForagingSemiClustered-v0", 0, 800, Model(), 0.0)
     assert again["timesteps"] == 400 and len(again["segments"]) == 1
+
+
+def test_manifest_records_the_whole_training_world(tmp_path):
+    """Every world field, defaults included: a default that changes later cannot silently change the record."""
+    from maac_sb3 import zoo
+    from maac_sb3.common import ForagingVecEnv
+
+    env = ForagingVecEnv(1, "ForagingClustered-v0", max_steps=100)
+
+    class Model:
+        num_timesteps = 0
+
+        def get_env(self):
+            return env
+
+    world = zoo.write_manifest(str(tmp_path), "maac", "ForagingClustered-v0", 0, 100, Model(), 0.0)["world"]
+    assert world["layout"] == "clustered" and world["max_steps"] == 100 and world["r_dis"] == env.config.r_dis
