@@ -22,7 +22,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 MODELS = ROOT / "benchmarks" / "paper" / "models"
 RESULTS = ROOT / "benchmarks" / "results" / "paper"
-RUNS_REL = Path("runs") / "paper"  # training folders, git-ignored (checkpoints and buffers are large); as the commands name it (relative to the repository root, their cwd)
+# training folders, git-ignored (checkpoints and replay buffers are large), relative to the repository root
+# (the commands' cwd), as the commands name them
+RUNS_REL = Path("runs") / "paper"
 EPISODES = 20  # the paper averages 10; the issue asks for at least 20
 SEED = 1000  # evaluation world seeds 1000..1019, never used in training (training uses seed + i, GA its own)
 MAX_STEPS = 1000  # the paper's test episodes
@@ -92,7 +94,7 @@ def train_command(run: Run) -> list[str]:
     if run.algo == "ddsa":
         cmd += ["-n", "1000"]
     if folder.is_dir() and not list(folder.glob("rl_model_*_steps.zip")):
-        shutil.rmtree(folder)  # killed before its first checkpoint: nothing to resume (a CPFA GA resumes from its storage)
+        shutil.rmtree(folder)  # killed before its first checkpoint: nothing to resume (a GA resumes from its storage)
     if folder.is_dir():  # a killed run: continue from its newest checkpoint with the world it started with
         return cmd + ["--resume", str(Path(run.folder) / run.algo / folder.name)]  # as -f names it
     return cmd + (["--env-kwargs", *run.env_kwargs] if run.env_kwargs else [])

@@ -8,8 +8,9 @@ MAAC trains on 100-step episodes (the paper's schedule) and is tested on 1000-st
 both as the reference evaluates it (argmax) and sampling its policy, and DDSA on ForagingSemiClustered-v0
 (world seeds 1000..1019) and reports, for each 100-step window: resources collected in that window, the share of
 robot-steps that sense at least one resource, the robots' mean distance from the nest, the share of robot-steps
-moving less than 2 cm, the share carrying a resource, and the mean distance from the nest of the resources still on the ground. The evaluator
-reads the world's state here (the controllers never do). Writes benchmarks/results/paper/<out>.md and .csv.
+moving less than 2 cm, the share carrying a resource, and the mean distance from the nest of the resources
+still on the ground. The evaluator reads the world's state here (the controllers never do). Writes
+benchmarks/results/paper/<out>.md and .csv.
 """
 
 from __future__ import annotations
@@ -86,12 +87,14 @@ def main() -> None:
     maac = load_for_predict("maac", args.model)
     runs = {f"{args.label} argmax": trace(maac, "discrete", args.episodes, True, **world),
             f"{args.label} sampled": trace(maac, "discrete", args.episodes, False, **world),
-            "DDSA": trace(DDSA(ForagingVecEnv(1, ENV_ID, action_mode="velocity")), "velocity", args.episodes, True)}
-    lines = [f"{args.episodes} seeded 1000-step episodes of {ENV_ID} (world seeds {C.SEED}..{C.SEED + args.episodes - 1}); "
+            "DDSA": trace(DDSA(ForagingVecEnv(1, ENV_ID, action_mode="velocity")), "velocity", args.episodes,
+                          True)}
+    last = C.SEED + args.episodes - 1
+    lines = [f"{args.episodes} seeded 1000-step episodes of {ENV_ID} (world seeds {C.SEED}..{last}); "
              f"every column is a mean over the {WINDOW}-step window, the worlds and their robots. "
              "`sensing`: robot-steps with at least one resource in sensing range; `still`: moving < 2 cm in "
-             "the step; `holding`: carrying a resource; `ground`: mean distance from the nest of the resources still on the ground at the "
-             "window's end.", ""]
+             "the step; `holding`: carrying a resource; `ground`: mean distance from the nest of the resources "
+             "still on the ground at the window's end.", ""]
     csv_rows = []
     for name, rows in runs.items():
         lines += [f"**{name}**", "", "| steps | collected in window | collected so far | sensing | distance from nest "
