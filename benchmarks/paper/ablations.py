@@ -4,8 +4,8 @@
     python benchmarks/paper/ablations.py --train horizon_1000  # train (or resume) one first, then evaluate
 
 Each ablation is maac on ForagingSemiClustered-v0 with the paper's hyperparameters and one change, trained for
-BUDGET transitions into runs/paper/ablations/<name>/ (git-ignored; it resumes from its last checkpoint like the
-paper runs). Its checkpoint at BUDGET is compared with the paper run's own at the same budget (runs/paper/maac/
+its budget (500k transitions unless it says otherwise) into runs/paper/ablations/<name>/ (git-ignored; it resumes
+from its last checkpoint like the paper runs). Its checkpoint at its budget is compared with the paper run's own at the same budget (runs/paper/maac/
 ForagingSemiClustered-v0_1/rl_model_<N>_steps.zip, from ``reproduce.py --retrain maac_semi``), both acting by
 argmax and by sampling, on the evaluation seeds of every experiment (nothing is tuned on them: each ablation is
 one fixed run). A test episode keeps what the ablation changed in the robots' observation (shared detections),
@@ -18,6 +18,7 @@ import argparse
 import re
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -27,27 +28,41 @@ from maac_sb3.evaluate import evaluate as evaluate_model, parse_env_kwargs  # no
 
 BUDGET = 500_000
 ENV = C.LAYOUT_IDS["semi-clustered"]
+
+
+@dataclass(frozen=True)
+class Ablation:
+    note: str
+    env_kwargs: tuple[str, ...] = ()
+    params: tuple[str, ...] = ()
+    seed: int = 0  # maac_semi's
+    budget: int = BUDGET
+
+
 ABLATIONS = {
-    "r_dis_per_metre": ("distance shaping -0.5 per metre (5x the paper's; this world's default until the units fix)",
-                        ("r_dis:-0.5",)),
-    "horizon_1000": ("1000-step training episodes (the test length) instead of 100", ("max_steps:1000",)),
-    "share_detections": ("agents share what they sense (the paper's text; our default is off)",
-                         ("share_detections:True",)),
-    "no_distance_reward": ("no distance shaping (r_dis 0)", ("r_dis:0.0",)),
-    "seed_1": ("nothing: the paper's run with training seed 1 (how much a seed moves the numbers)", ()),
+    "r_dis_per_metre": Ablation("distance shaping -0.5 per metre (5x the paper's; this world's default until the "
+                                "units fix)", env_kwargs=("r_dis:-0.5",)),
+    "horizon_1000": Ablation("1000-step training episodes (the test length) instead of 100",
+                             env_kwargs=("max_steps:1000",)),
+    "share_detections": Ablation("agents share what they sense (the paper's text; our default is off)",
+                                 env_kwargs=("share_detections:True",)),
+    "no_distance_reward": Ablation("no distance shaping (r_dis 0)", env_kwargs=("r_dis:0.0",)),
+    "seed_1": Ablation("nothing: the paper's run with training seed 1 (how much a seed moves the numbers)", seed=1),
+    "buffer_1_5M": Ablation("a replay buffer as large as the run (1.5M transitions; the paper's 1M starts "
+                            "overwriting at 1M)", params=("buffer_size:1500000",), budget=1_500_000),
 }
-SEEDS = {"seed_1": 1}  # training seed of an ablation (default 0, maac_semi's)
 
 
 def ablation_run(name: str) -> C.Run:
-    return C.Run(name, "maac", ENV, ABLATIONS[name][0], seed=SEEDS.get(name, 0), env_kwargs=ABLATIONS[name][1],
-                 budget=BUDGET, folder=str(C.RUNS_REL / "ablations" / name))
+    a = ABLATIONS[name]
+    return C.Run(name, "maac", ENV, a.note, seed=a.seed, env_kwargs=a.env_kwargs, params=a.params, budget=a.budget,
+                 folder=str(C.RUNS_REL / "ablations" / name))
 
 
-def at_budget(run: C.Run) -> Path | None:
-    """The run's checkpoint at BUDGET transitions (to within one vector step), or None before it got there."""
+def at_budget(run: C.Run, budget: int) -> Path | None:
+    """The run's checkpoint at ``budget`` transitions (to within one vector step), or None before it got there."""
     found = {int(re.search(r"_(\d+)_steps", p.name).group(1)): p for p in C.run_dir(run).glob("rl_model_*_steps.zip")}
-    near = [k for k in found if abs(k - BUDGET) <= 1000]
+    near = [k for k in found if abs(k - budget) <= 1000]
     return found[near[0]] if near else None
 
 
@@ -77,25 +92,29 @@ def main() -> None:
         if cmd:
             print("$ python", " ".join(cmd[1:]), flush=True)
             subprocess.run(cmd, check=True, cwd=C.ROOT)
-    models = {"maac_semi (the paper's run, its checkpoint)": (at_budget(C.RUNS["maac_semi"]), {})}
-    models.update({f"{name}: {ABLATIONS[name][0]}": (at_budget(ablation_run(name)), test_world(ablation_run(name)))
-                   for name in ABLATIONS})
+    models = []  # (label, budget, checkpoint, test world): the paper run at every budget an ablation uses, first
+    for budget in sorted({a.budget for a in ABLATIONS.values()}):
+        models.append(("maac_semi (the paper's run, its checkpoint)", budget, at_budget(C.RUNS["maac_semi"], budget),
+                       {}))
+        models += [(f"{name}: {a.note}", budget, at_budget(ablation_run(name), budget), test_world(ablation_run(name)))
+                   for name, a in ABLATIONS.items() if a.budget == budget]
     ddsa = C.evaluate("ddsa", ENV, args.episodes)
-    lines = [f"MAAC on {ENV}, {BUDGET:,} training transitions each, the paper's hyperparameters plus one change. "
-             + C.seeds_line(args.episodes), "",
+    lines = [f"MAAC on {ENV}: the paper's hyperparameters plus one change, each against the paper's run at the same "
+             "budget. " + C.seeds_line(args.episodes), "",
              f"DDSA on the same seeds: {C.pm(ddsa.collected_at[:, 0])} by step 100, {C.pm(ddsa.collected_at[:, -1])} "
              "by step 1000.", "",
-             "| run | argmax by 100 | argmax by 1000 | sampled by 100 | sampled by 1000 | sampled agent collisions |",
-             "|---|---:|---:|---:|---:|---:|"]
+             "| run | transitions | argmax by 100 | argmax by 1000 | sampled by 100 | sampled by 1000 | sampled agent "
+             "collisions |", "|---|---:|---:|---:|---:|---:|---:|"]
     rows = []
-    for label, (path, world) in models.items():
+    for label, budget, path, world in models:
         if path is None:
-            lines.append(f"| {label} | not trained | | | | |")
+            lines.append(f"| {label} | {budget:,} | not trained | | | | |")
             continue
         a, s = evaluate(path, True, args.episodes, world), evaluate(path, False, args.episodes, world)
-        lines.append(f"| {label} | {C.pm(a['at_100'])} | {C.pm(a['at_1000'])} | {C.pm(s['at_100'])} | "
+        lines.append(f"| {label} | {budget:,} | {C.pm(a['at_100'])} | {C.pm(a['at_1000'])} | {C.pm(s['at_100'])} | "
                      f"{C.pm(s['at_1000'])} | {C.pm(s['agent_collisions'])} |")
-        rows.append({"run": label, **{f"argmax_{k}": round(float(v.mean()), 2) for k, v in a.items()},
+        rows.append({"run": label, "transitions": budget,
+                     **{f"argmax_{k}": round(float(v.mean()), 2) for k, v in a.items()},
                      **{f"sampled_{k}": round(float(v.mean()), 2) for k, v in s.items()}})
     C.write_csv(C.RESULTS / "ablations.csv", rows)
     print(C.write_md(C.RESULTS / "ablations.md", "MAAC ablations on semi-clustered", lines))

@@ -42,6 +42,7 @@ class Run:
     note: str
     seed: int = 0
     env_kwargs: tuple[str, ...] = ()  # --env-kwargs on top of the hyperparameter file's (ablations)
+    params: tuple[str, ...] = ()  # -params: hyperparameters on top of the file's (ablations)
     budget: int | None = None  # -n; None: the hyperparameter file's (the paper's scale)
     folder: str = str(RUNS_REL)  # the log folder (-f), relative to the repository root
 
@@ -97,7 +98,8 @@ def train_command(run: Run) -> list[str]:
         shutil.rmtree(folder)  # killed before its first checkpoint: nothing to resume (a GA resumes from its storage)
     if folder.is_dir():  # a killed run: continue from its newest checkpoint with the world it started with
         return cmd + ["--resume", str(Path(run.folder) / run.algo / folder.name)]  # as -f names it
-    return cmd + (["--env-kwargs", *run.env_kwargs] if run.env_kwargs else [])
+    return cmd + (["--env-kwargs", *run.env_kwargs] if run.env_kwargs else []) + \
+        (["-params", *run.params] if run.params else [])
 
 
 def train(name: str) -> None:

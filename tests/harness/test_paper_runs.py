@@ -12,7 +12,7 @@ import common as C  # noqa: E402
 @pytest.fixture
 def run(tmp_path):
     return C.Run("ablation", "maac", "ForagingSemiClustered-v0", "test", env_kwargs=("max_steps:1000",),
-                 budget=500_000, folder=str(tmp_path / "runs"))
+                 params=("buffer_size:20000",), budget=500_000, folder=str(tmp_path / "runs"))
 
 
 def flag(cmd, name):
@@ -23,6 +23,7 @@ def test_fresh_run_names_its_budget_and_world(run):
     cmd = C.train_command(run)
     assert cmd[1:3] == ["-m", "maac_sb3.train"]
     assert flag(cmd, "-n") == "500000" and flag(cmd, "--env-kwargs") == "max_steps:1000"
+    assert flag(cmd, "-params") == "buffer_size:20000"
     assert flag(cmd, "--save-freq") == "100000" and "--resume" not in cmd
 
 
@@ -32,7 +33,7 @@ def test_killed_run_resumes_from_its_folder_with_its_own_world(run):
     (folder / "rl_model_100000_steps.zip").write_bytes(b"")
     cmd = C.train_command(run)
     assert Path(flag(cmd, "--resume")) == folder
-    assert "--env-kwargs" not in cmd  # maac_sb3.train refuses to change a resumed run's world
+    assert "--env-kwargs" not in cmd and "-params" not in cmd  # a resumed run keeps its world and hyperparameters
 
 
 def test_run_killed_before_its_first_checkpoint_starts_over(run):
