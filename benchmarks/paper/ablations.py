@@ -15,7 +15,6 @@ not its training episodes' length or reward. Writes benchmarks/results/paper/abl
 from __future__ import annotations
 
 import argparse
-import re
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -61,9 +60,8 @@ def ablation_run(name: str) -> C.Run:
 
 def at_budget(run: C.Run, budget: int) -> Path | None:
     """The run's checkpoint at ``budget`` transitions (to within one vector step), or None before it got there."""
-    found = {int(re.search(r"_(\d+)_steps", p.name).group(1)): p for p in C.run_dir(run).glob("rl_model_*_steps.zip")}
-    near = [k for k in found if abs(k - budget) <= 1000]
-    return found[near[0]] if near else None
+    near = [path for steps, path in C.checkpoints(run) if abs(steps - budget) <= 1000]
+    return near[0] if near else None
 
 
 def test_world(run: C.Run) -> dict:

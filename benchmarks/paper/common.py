@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -77,6 +78,12 @@ def available(name: str) -> bool:
 
 def run_dir(run: Run) -> Path:
     return ROOT / run.folder / run.algo / f"{run.env}_1"
+
+
+def checkpoints(run: Run) -> list[tuple[int, Path]]:
+    """(transitions, path) of every ``rl_model_<N>_steps.zip`` the run's training left, oldest first."""
+    found = [(int(re.search(r"_(\d+)_steps", p.name).group(1)), p) for p in run_dir(run).glob("rl_model_*_steps.zip")]
+    return sorted(found)
 
 
 def train_command(run: Run) -> list[str]:

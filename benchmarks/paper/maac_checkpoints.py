@@ -13,7 +13,6 @@ benchmarks/results/paper/<run>_checkpoints.{md,csv,png}.
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from pathlib import Path
 
@@ -25,11 +24,6 @@ import common as C  # noqa: E402
 from maac_sb3.evaluate import evaluate as evaluate_model  # noqa: E402
 
 
-def checkpoints(run: C.Run) -> list[tuple[int, Path]]:
-    found = [(int(re.search(r"_(\d+)_steps", p.name).group(1)), p) for p in C.run_dir(run).glob("rl_model_*_steps.zip")]
-    return sorted(found)
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--run", default="maac_semi", choices=[r.name for r in C.RUN_LIST if r.algo == "maac"])
@@ -37,7 +31,7 @@ def main() -> None:
     p.add_argument("--every", type=int, default=1, help="evaluate every k-th checkpoint (the last always)")
     args = p.parse_args()
     run = C.RUNS[args.run]
-    found = checkpoints(run)
+    found = C.checkpoints(run)
     if not found:
         raise SystemExit(f"maac_checkpoints.py: error: no checkpoints in {C.run_dir(run).relative_to(C.ROOT)}; "
                          f"train with python benchmarks/paper/reproduce.py --retrain {run.name}")
