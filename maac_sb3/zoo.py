@@ -295,9 +295,10 @@ class ForagingExperimentManager(ExperimentManager):
 
             with open(os.path.join(self.params_path, "config.yml")) as f:
                 saved = dict(yaml.load(f, Loader=yaml.UnsafeLoader))
-            self.env_kwargs = self.eval_env_kwargs = dict(saved.get("env_kwargs") or {})
+            self.env_kwargs = self.eval_env_kwargs = recorded_world(self.save_path, self.env_id, self.algo,
+                                                                    dict(saved.get("env_kwargs") or {}))
             print(f"Resuming with the run's hyperparameters: {saved}")
-            return dict(saved), saved
+            return {**saved, "env_kwargs": self.env_kwargs}, saved
         cli_env_kwargs = dict(self.env_kwargs)
         self.env_kwargs = {}  # merge below instead of the zoo's wholesale replacement
         hyperparams, saved = super().read_hyperparameters()
@@ -503,6 +504,29 @@ def training_world(model) -> dict | None:
             break
     config = getattr(model, "config", None)
     return dataclasses.asdict(config) if isinstance(config, ForagingConfig) else None
+
+
+def recorded_world(run_dir: str, env_id: str, algo: str, env_kwargs: dict) -> dict:
+    """The env kwargs that rebuild the world a run trained in, as its manifest.json recorded it: where a world
+    default changed since the run started, the recorded value is added, so a resumed run keeps its world."""
+    import dataclasses
+    import json
+
+    path = os.path.join(run_dir, "manifest.json")
+    if not os.path.isfile(path):
+        return env_kwargs
+    with open(path) as f:
+        recorded = json.load(f).get("world") or {}
+    current = json.loads(json.dumps(dataclasses.asdict(config_for(env_id, **harness_env_kwargs(algo, env_kwargs)))))
+    gone = sorted(set(recorded) - set(current))
+    if gone:
+        raise HarnessError(f"--resume {run_dir}: its world has field(s) {', '.join(gone)} that this version's world "
+                           f"no longer has, so it cannot be resumed in the world it trained in; start a new run")
+    changed = {k: v for k, v in recorded.items() if current[k] != v}
+    if changed:
+        print("The world's defaults changed since this run started; it keeps the world it trained in: "
+              + ", ".join(f"{k}={v!r} (default now {current[k]!r})" for k, v in sorted(changed.items())))
+    return {**env_kwargs, **changed}
 
 
 def write_manifest(run_dir: str, algo: str, env_id: str, seed, budget: int, model, started: float | None) -> dict:

@@ -101,7 +101,8 @@ class AtomicCheckpointCallback(CheckpointCallback):
             path = self._checkpoint_path("replay_buffer_", extension="pkl")
             self.model.save_replay_buffer(path + ".part")
             os.replace(path + ".part", path)
-            self._buffers.append(path)
+            if path not in self._buffers:  # a resume rewrites the buffer a kill left without its model
+                self._buffers.append(path)
         vec_normalize = self.model.get_vec_normalize_env() if self.save_vecnormalize else None
         if vec_normalize is not None:
             path = self._checkpoint_path("vecnormalize_", extension="pkl")

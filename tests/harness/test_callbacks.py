@@ -84,3 +84,21 @@ def test_manifest_records_the_whole_training_world(tmp_path):
 
     world = zoo.write_manifest(str(tmp_path), "maac", "ForagingClustered-v0", 0, 100, Model(), 0.0)["world"]
     assert world["layout"] == "clustered" and world["max_steps"] == 100 and world["r_dis"] == env.config.r_dis
+
+
+def test_resume_rebuilds_the_recorded_world(tmp_path):
+    """A default changed since the run started: the recorded value wins; a field that no longer exists is refused."""
+    import dataclasses
+    import json
+
+    from maac_sb3 import zoo
+
+    env = "ForagingClustered-v0"
+    manifest = tmp_path / "manifest.json"
+    assert zoo.recorded_world(str(tmp_path), env, "maac", {"max_steps": 100}) == {"max_steps": 100}  # no manifest
+    world = json.loads(json.dumps(dataclasses.asdict(zoo.config_for(env, max_steps=100))))
+    manifest.write_text(json.dumps({"world": {**world, "r_dis": -0.5}}))
+    assert zoo.recorded_world(str(tmp_path), env, "maac", {"max_steps": 100}) == {"max_steps": 100, "r_dis": -0.5}
+    manifest.write_text(json.dumps({"world": {**world, "grip_strength": 2.0}}))
+    with pytest.raises(zoo.HarnessError, match="grip_strength"):
+        zoo.recorded_world(str(tmp_path), env, "maac", {"max_steps": 100})

@@ -110,10 +110,18 @@ def test_cli_killed_training_resumes_from_its_last_checkpoint_with_its_replay_bu
         time.sleep(0.5)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    saved = sorted(int(p.name.split("_")[-2]) for p in run_dir.glob("rl_model_replay_buffer_*_steps.pkl"))
-    assert len(saved) >= 2, "no checkpoint was written before the kill"
+    # the buffer is written before its model: a kill between the two leaves the newest buffer without a model,
+    # and the newest complete checkpoint is the one before
+    saved = sorted(int(p.name.split("_")[-2]) for p in run_dir.glob("rl_model_replay_buffer_*_steps.pkl")
+                   if (run_dir / f"rl_model_{p.name.split('_')[-2]}_steps.zip").exists())
+    assert saved, "no checkpoint was written before the kill"
     last = saved[-1]
     config = (run_dir / ENV / "config.yml").read_text()
+    # a world default that changed after the run started (r_dis did): the resumed run keeps its recorded world
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert manifest["world"]["r_dis"] == -0.1
+    manifest["world"]["r_dis"] = -0.5
+    (run_dir / "manifest.json").write_text(json.dumps(manifest))
     # the same flags minus those that would change the run: it keeps its own hyperparameters and world
     out = run("maac_sb3.train", "-f", str(logs), "--eval-freq", "-1", "--save-freq", "400", "-n", str(last + 400),
               "--resume", str(run_dir)).stdout
@@ -122,6 +130,8 @@ def test_cli_killed_training_resumes_from_its_last_checkpoint_with_its_replay_bu
     assert (run_dir / ENV / "config.yml").read_text() == config  # not overwritten
     assert len(list(run_dir.glob("rl_model_replay_buffer_*_steps.pkl"))) <= 2  # the old segment's are pruned too
     assert f"Resuming at {last} of {last + 400} timesteps" in out
+    assert "it keeps the world it trained in: r_dis=-0.5 (default now -0.1)" in out
+    assert json.loads((run_dir / "manifest.json").read_text())["world"]["r_dis"] == -0.5
 
     from maac_sb3 import MAAC
     model = MAAC.load(run_dir / f"{ENV}.zip")
