@@ -24,11 +24,14 @@ import fig6_agent_collisions  # noqa: E402
 import fig8_block_collisions  # noqa: E402
 import headline  # noqa: E402
 import learning_curves  # noqa: E402
+import maac_horizon_diagnostic  # noqa: E402
 import table2_robustness  # noqa: E402
 
 EXPERIMENTS = [("Experiment 1 (Fig. 5)", fig5_foraging), ("Experiment 2 (Table II)", table2_robustness),
                ("Experiment 3 (Fig. 6)", fig6_agent_collisions), ("Experiment 4 (Fig. 8)", fig8_block_collisions),
-               ("Learning curves", learning_curves), ("Headline (the README's table)", headline)]
+               ("Learning curves", learning_curves),
+               ("Why MAAC falls behind: the committed maac_semi over 1000 steps", maac_horizon_diagnostic),
+               ("Headline (the README's table)", headline)]
 
 
 def main() -> None:
