@@ -45,7 +45,10 @@ def run(episodes: int = C.EPISODES) -> str:
     C.write_csv(C.RESULTS / "fig6.csv", rows)
     lines += ["", "A collision is counted once per contact (docs/environment.md); the paper reports MAAC below 100 "
               "per episode in all three distributions and fewer than DDSA. Read collisions beside collections: a "
-              "robot that stops moving stops colliding too."]
+              "robot that stops moving stops colliding too. Collisions per resource collected (episode totals):", ""]
+    lines += ["* " + layout + ": " + ", ".join(
+        f"{label} {res[(label, layout)].agent_collisions.sum() / max(res[(label, layout)].collected.sum(), 1):.2f}"
+        for label in labels if (label, layout) in res) for layout in C.LAYOUT_IDS]
     lines += C.missing_note(list(MAAC.values()) + ["ddsa"]) + C.provenance(list(MAAC.values()) + ["ddsa"])
     text = C.write_md(C.RESULTS / "fig6.md", "Experiment 3 (Fig. 6): agent-agent collisions", lines)
     plt = C.figure()

@@ -27,6 +27,20 @@ def run() -> str:
         if pts:
             ax.plot(*zip(*pts), label=name, lw=1)
             lines.append(f"| {name} | {len(pts)} | {pts[-1][1]:.1f} |")
+    block = 250_000  # MAAC's curves summarised per block of training transitions: where they rise and fall
+    for name, run in C.RUNS.items():
+        curve = [r for r in C.record(name).get("learning_curve", []) if "rollout/ep_rew_mean" in r]
+        if run.algo != "maac" or not curve:
+            continue
+        lines += ["", f"**{name}**, means over each {block:,} training transitions of the 100-step training "
+                  "episodes' reward (`rollout/ep_rew_mean`, summed over the robots) and collections:", "",
+                  "| transitions | reward | collected |", "|---|---:|---:|"]
+        for start in range(0, max(r["step"] for r in curve), block):
+            part = [r for r in curve if start < r["step"] <= start + block]
+            if part:
+                reward = sum(r["rollout/ep_rew_mean"] for r in part) / len(part)
+                collected = sum(r.get("foraging/collected", 0.0) for r in part) / len(part)
+                lines.append(f"| {start / 1e6:.2f}M-{(start + block) / 1e6:.2f}M | {reward:,.0f} | {collected:.1f} |")
     ax1.set(xlabel="training transitions", ylabel="collected per 100-step training episode", title="MAAC")
     ax2.set(xlabel="GA trial", ylabel="best mean collected so far (1000-step episodes)", title="CPFA GA")
     for ax in (ax1, ax2):
