@@ -127,14 +127,14 @@ def run(episodes: int = C.EPISODES, model: str | None = None, label: str = "maac
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--model", default=str(C.model_path("maac_semi")), help="a MAAC model .zip")
+    p.add_argument("--model", help="a MAAC model .zip (default: the committed maac_semi)")
     p.add_argument("--label", default="maac_semi")
     p.add_argument("--out", default=COMMITTED_OUT)
     p.add_argument("--episodes", type=int, default=C.EPISODES)
     p.add_argument("--env-kwargs", nargs="*", metavar="KEY:VALUE", default=[],
                    help="what the model's world observes differently, e.g. share_detections:True")
     args = p.parse_args()
-    if not Path(args.model).exists():
+    if args.model is not None and not Path(args.model).exists():
         raise SystemExit(f"maac_horizon_diagnostic.py: error: --model {args.model} does not exist")
     print(run(args.episodes, args.model, args.label, args.out, parse_env_kwargs(args.env_kwargs)))
 
