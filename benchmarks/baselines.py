@@ -150,8 +150,9 @@ def write(rows, speed, n_agents, ga, args, elapsed):
               "<= 15 min on 2 cores.", ""]
     if ga["tuned"] is not None:
         t = ga["tuned"]
-        lines += [f"The full GA ran for real here (semi-clustered): best trial fitness {ga['best']:.1f}; its parameters "
-                  f"collect {t['collected'][0]:.1f} +- {t['collected'][1]:.1f} on the semi-clustered sanity seeds above. "
+        lines += [f"The full GA ran for real here (semi-clustered): best trial fitness {ga['best']:.1f}; its "
+                  f"parameters collect {t['collected'][0]:.1f} +- {t['collected'][1]:.1f} on the semi-clustered "
+                  "sanity seeds above. "
                   "Best parameters: " + ", ".join(f"{k} = {v:.4g}" for k, v in t["params"].items()) + ".", ""]
     (RESULTS / "baselines.md").write_text("\n".join(lines))
     print("\n".join(lines))

@@ -12,7 +12,6 @@ nsgaii|cmaes|gp`` besides the zoo's, and ``--resume RUN_DIR``. docs/cli.md lists
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 from importlib import resources

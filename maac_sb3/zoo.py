@@ -553,7 +553,8 @@ def write_manifest(run_dir: str, algo: str, env_id: str, seed, budget: int, mode
         "machine": machine(),
     }
     # a segment is updated at every checkpoint and at the end, so a killed run keeps its wall time too
-    same = [i for i, s in enumerate(manifest["segments"]) if started is not None and s.get("started") == segment["started"]]
+    same = [i for i, s in enumerate(manifest["segments"])
+            if started is not None and s.get("started") == segment["started"]]
     if same:
         manifest["segments"][same[0]] = segment
     else:

@@ -5,8 +5,9 @@
 
 Each ablation is maac on ForagingSemiClustered-v0 with the paper's hyperparameters and one change, trained for
 its budget (500k transitions unless it says otherwise) into runs/paper/ablations/<name>/ (git-ignored; it resumes
-from its last checkpoint like the paper runs). Its checkpoint at its budget is compared with the paper run's own at the same budget (runs/paper/maac/
-ForagingSemiClustered-v0_1/rl_model_<N>_steps.zip, from ``reproduce.py --retrain maac_semi``), both acting by
+from its last checkpoint like the paper runs). Its checkpoint at its budget is compared with the paper run's own at
+the same budget (runs/paper/maac/ForagingSemiClustered-v0_1/rl_model_<N>_steps.zip, from
+``reproduce.py --retrain maac_semi``), both acting by
 argmax and by sampling, on the evaluation seeds of every experiment (nothing is tuned on them: each ablation is
 one fixed run). A test episode keeps what the ablation changed in the robots' observation (shared detections),
 not its training episodes' length or reward. Writes benchmarks/results/paper/ablations.{md,csv}.

@@ -14,7 +14,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common as C  # noqa: E402
 
 MODELS = {"MAAC": "maac_semi", "MAAC sampled": "maac_semi" + C.SAMPLED, "CPFA": "cpfa_semi", "DDSA": "ddsa"}
-COLORS = {"MAAC": "tab:orange", "MAAC sampled": "tab:brown", "CPFA": "tab:green", "DDSA": "tab:blue"}  # the paper's colours
+# the paper's colours
+COLORS = {"MAAC": "tab:orange", "MAAC sampled": "tab:brown", "CPFA": "tab:green", "DDSA": "tab:blue"}
 ENV = C.LAYOUT_IDS["semi-clustered"]
 
 

@@ -15,7 +15,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common as C  # noqa: E402
 
 MODELS = {"DDSA": "ddsa", "CPFA": "cpfa_blocks", "MAAC": "maac_blocks", "MAAC sampled": "maac_blocks" + C.SAMPLED}
-COLORS = {"DDSA": "tab:pink", "CPFA": "tab:blue", "MAAC": "tab:green", "MAAC sampled": "yellowgreen"}  # the paper's colours
+# the paper's colours
+COLORS = {"DDSA": "tab:pink", "CPFA": "tab:blue", "MAAC": "tab:green", "MAAC sampled": "yellowgreen"}
 PAPER_FEWER = {"DDSA": 43.9, "CPFA": 50.93}
 
 
@@ -26,7 +27,8 @@ def run(episodes: int = C.EPISODES) -> str:
     for label, r in res.items():
         m, h = C.mean_ci(r.block_collisions)
         rows.append(dict(controller=label, block_collisions_mean=round(m, 2), block_collisions_ci95=round(h, 2),
-                         collected_mean=round(r.collected.mean(), 2), agent_collisions_mean=round(r.agent_collisions.mean(), 2)))
+                         collected_mean=round(r.collected.mean(), 2),
+                         agent_collisions_mean=round(r.agent_collisions.mean(), 2)))
         lines.append(f"| {label} | {C.pm(r.block_collisions)} | {C.pm(r.collected)} | {C.pm(r.agent_collisions)} |")
     if "MAAC" in res:
         maac = res["MAAC"].block_collisions.mean()

@@ -25,8 +25,9 @@ def run(episodes: int = C.EPISODES) -> str:
     res = {(label, layout): C.evaluate(name, env, episodes) for label, name in MODELS.items() if C.available(name)
            for layout, env in C.LAYOUT_IDS.items()}
     labels = [k for k in MODELS if (k, "semi-clustered") in res]
-    rows, lines = [], [C.seeds_line(episodes), "", "Collected at 1000 steps (% change from semi-clustered); the paper's "
-                       "Table II in brackets.", "", "| distribution | " + " | ".join(labels) + " |",
+    rows, lines = [], [C.seeds_line(episodes), "",
+                       "Collected at 1000 steps (% change from semi-clustered); the paper's Table II in brackets.", "",
+                       "| distribution | " + " | ".join(labels) + " |",
                        "|---|" + "---|" * len(labels)]
     for layout in C.LAYOUT_IDS:
         cells = []
@@ -39,7 +40,8 @@ def run(episodes: int = C.EPISODES) -> str:
             ctxt = "" if layout == "semi-clustered" else f" ({change:+.1f} %)"
             cells.append(f"{C.pm(x)}{ctxt}{ptxt}")
             m, h = C.mean_ci(x)
-            rows.append(dict(controller=label, distribution=layout, collected_mean=round(m, 2), collected_ci95=round(h, 2),
+            rows.append(dict(controller=label, distribution=layout, collected_mean=round(m, 2),
+                             collected_ci95=round(h, 2),
                              change_from_semi_pct=round(change, 2), paper=paper))
         lines.append(f"| {layout} | " + " | ".join(cells) + " |")
     C.write_csv(C.RESULTS / "table2.csv", rows)

@@ -407,8 +407,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                 y = pos[w, i, 1] + vy * dt
                 # blocks are solid: move until the first block is hit, then slide along its tangent
                 if K > 0:
-                    x, y, vx, vy = _move_past_blocks(pos[w, i, 0], pos[w, i, 1], x - pos[w, i, 0], y - pos[w, i, 1], vx, vy, blocks, w,
-                                                     dmin_ab)
+                    x, y, vx, vy = _move_past_blocks(pos[w, i, 0], pos[w, i, 1], x - pos[w, i, 0], y - pos[w, i, 1],
+                                                     vx, vy, blocks, w, dmin_ab)
                 if x > wall:
                     x = wall
                     vx = min(vx, _Z)

@@ -45,9 +45,9 @@ class ActionError(ValueError):
 class WorldState:
     """State of B worlds. Arrays have the batch of worlds as leading axis.
 
-    held[b, i] is the index of the resource agent i carries, or -1. res_xy (and its view res_pos) holds the ground position of each
-    resource, or a far sentinel once it is carried or collected; res_status is 0 on the ground, 1 carried,
-    2 collected. counters columns are COUNTERS. collected_at[b, k] is the number collected at step
+    held[b, i] is the index of the resource agent i carries, or -1. res_xy (and its view res_pos) holds the ground
+    position of each resource, or a far sentinel once it is carried or collected; res_status is 0 on the ground,
+    1 carried, 2 collected. counters columns are COUNTERS. collected_at[b, k] is the number collected at step
     (k + 1) * metrics_interval, -1 until that step is reached.
     """
 

@@ -97,5 +97,6 @@ class ForagingParallelEnv(ParallelEnv):
 
 
 def parallel_env(**kwargs) -> ForagingParallelEnv:
-    """PettingZoo-style constructor: ``from mpe_foraging.parallel_env import parallel_env; parallel_env(layout="clustered")``."""
+    """PettingZoo-style constructor:
+    ``from mpe_foraging.parallel_env import parallel_env; parallel_env(layout="clustered")``."""
     return ForagingParallelEnv(**kwargs)

@@ -220,7 +220,8 @@ class CPFA(ScriptedController):
                  tensorboard_log: str | None = None, verbose: int = 0):
         super().__init__(env, seed=seed)
         self.params = resolve_params(LAYOUT_PRESETS[self.config.layout] if params == "layout" else params)
-        if isinstance(survey_steps, bool) or not isinstance(survey_steps, (int, np.integer)) or not 0 <= survey_steps <= 1000:
+        if (isinstance(survey_steps, bool) or not isinstance(survey_steps, (int, np.integer))
+                or not 0 <= survey_steps <= 1000):
             raise ParameterError(f"CPFA.survey_steps={survey_steps!r} is not allowed: an integer in [0, 1000] (steps)")
         self.survey_steps = int(survey_steps)
         self.arrive_m = check_range("CPFA", "arrive_m", arrive_m, 1e-4, 1.0, "m")
@@ -352,7 +353,8 @@ class CPFA(ScriptedController):
     def _lay_pheromones(self, s: CPFAState, lay) -> None:
         """Add a waypoint at each layer's find, into a free (or expired) slot of its env's list."""
         b_all, n_all = np.nonzero(lay)
-        alive = s.pher_active & (pheromone_weight(s.step[:, None] - s.pher_laid, s.params["lambda_pd"]) > PHEROMONE_FLOOR)
+        weight = pheromone_weight(s.step[:, None] - s.pher_laid, s.params["lambda_pd"])
+        alive = s.pher_active & (weight > PHEROMONE_FLOOR)
         s.pher_active &= alive
         while b_all.size:  # a few rounds at most: one layer per env per round
             envs, first = np.unique(b_all, return_index=True)

@@ -269,7 +269,8 @@ def tune(model: CPFA, n_trials: int, tb_log_name: str = "CPFA", stale_after_s: f
     return study
 
 
-def _claim(study: optuna.Study, sampler: NSGAIISampler, worker: Worker, n: int, n_trials: int) -> list[tuple[optuna.Trial, int]]:
+def _claim(study: optuna.Study, sampler: NSGAIISampler, worker: Worker, n: int,
+           n_trials: int) -> list[tuple[optuna.Trial, int]]:
     """Ask for ``n`` trials; fail at once any that another worker's concurrent claims made surplus.
 
     Returns the kept trials with their NSGA-II generation.

@@ -137,7 +137,8 @@ def test_maac_load_against_an_env_of_another_shape(tmp_path):
 
 
 def test_maac_rejects_bad_hyperparameters():
-    with pytest.raises(ValueError, match=r"MAAC.policy_gradient='mean' is not allowed: one of \('sampled', 'expected'\)"):
+    with pytest.raises(ValueError,
+                       match=r"MAAC.policy_gradient='mean' is not allowed: one of \('sampled', 'expected'\)"):
         small_model(policy_gradient="mean")
     with pytest.raises(ValueError, match=r"MAAC.reward_scale=0 is not allowed"):
         small_model(reward_scale=0)

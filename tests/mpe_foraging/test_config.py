@@ -1,3 +1,5 @@
+import dataclasses
+
 import pytest
 
 from mpe_foraging import ConfigError, ForagingConfig, make_config
@@ -74,7 +76,8 @@ def test_too_many_agents_round_the_nest():
 
 def test_defaults_follow_the_paper():
     c = ForagingConfig()
-    assert (c.n_agents, c.n_resources, c.nest_radius_m, c.resource_radius_m, c.agent_radius_m) == (6, 256, 0.5, 0.015, 0.085)
+    assert (c.n_agents, c.n_resources, c.nest_radius_m, c.resource_radius_m, c.agent_radius_m) == \
+        (6, 256, 0.5, 0.015, 0.085)
     assert c.arena_half_size_m == 5.0 and c.sensing_radius_m == pytest.approx(10 * c.agent_radius_m)
     assert c.max_speed_per_step_m == 0.2 and make_config(action_mode="velocity").max_speed_per_step_m == 0.17
     assert c.max_speed_m_s == pytest.approx(2.0)
@@ -83,7 +86,7 @@ def test_defaults_follow_the_paper():
 
 def test_frozen_and_replace():
     c = ForagingConfig()
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         c.n_agents = 3
     v = c.replace(action_mode="velocity")
     assert v.max_speed_per_step_m == 0.17 and c.max_speed_per_step_m == 0.2

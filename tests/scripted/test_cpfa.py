@@ -1,4 +1,3 @@
-import io
 import json
 import math
 import zipfile
@@ -9,7 +8,8 @@ from scipy.stats import poisson
 from stable_baselines3.common.evaluation import evaluate_policy
 
 from maac_sb3.common import ForagingVecEnv
-from maac_sb3.scripted import CPFA, DDSA, PRESETS, CPFAParams, ParameterError, ScriptedModelError, poisson_cdf, run_episodes
+from maac_sb3.scripted import (CPFA, DDSA, PRESETS, CPFAParams, ParameterError, ScriptedModelError, poisson_cdf,
+                               run_episodes)
 from maac_sb3.scripted.cpfa import (DEPARTING, RETURNING, SEARCHING, SURVEYING, pheromone_weight)
 from maac_sb3.scripted.base import WALL_TURN_RAD
 
@@ -229,7 +229,8 @@ def test_cpfa_ddsa_save_load_round_trip(cls, tmp_path):
     assert loaded.config == config
     for name in cls._saved_kwargs:
         assert getattr(loaded, name) == getattr(model, name)
-    np.testing.assert_array_equal(run_episodes(loaded, [4]).collected, run_episodes(cls.load(tmp_path / "m"), [4]).collected)
+    np.testing.assert_array_equal(run_episodes(loaded, [4]).collected,
+                                  run_episodes(cls.load(tmp_path / "m"), [4]).collected)
 
 
 def test_cpfa_ddsa_load_refuses_bad_files(tmp_path):
