@@ -85,11 +85,23 @@ def checkpoints(run: Run) -> list[tuple[int, Path]]:
     return sorted(found)
 
 
-def train_command(run: Run) -> list[str]:
-    """The documented CLI for ``run``: a fresh start, ``--resume`` for a killed one, [] for a finished one."""
+def finished(run: Run) -> bool:
+    """Its final model is saved at its budget. Ctrl-C saves the model too (the zoo's way), but the manifest then
+    records fewer timesteps than the budget, and the run resumes like a killed one."""
     folder = run_dir(run)
-    if folder.is_dir() and (folder / f"{run.env}.zip").exists():
-        return []  # finished
+    if not (folder / f"{run.env}.zip").exists():
+        return False
+    path = folder / "manifest.json"
+    manifest = json.loads(path.read_text()) if path.exists() else {}
+    return manifest.get("timesteps", 0) >= manifest.get("budget_timesteps", 0)
+
+
+def train_command(run: Run) -> list[str]:
+    """The documented CLI for ``run``: a fresh start, ``--resume`` for a killed or stopped one, [] for a finished
+    one."""
+    folder = run_dir(run)
+    if finished(run):
+        return []
     cmd = [sys.executable, "-m", "maac_sb3.train", "--algo", run.algo, "--env", run.env, "-f", run.folder,
            "--seed", str(run.seed), "-tb", str(Path(run.folder) / "tb"), "--eval-freq", "-1"]
     if run.budget is not None:

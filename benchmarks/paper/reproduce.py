@@ -4,10 +4,11 @@
     python benchmarks/paper/reproduce.py --retrain          # first train (or resume) every run, then evaluate
     python benchmarks/paper/reproduce.py --retrain maac_semi cpfa_semi   # only these runs
 
-Runs: maac_semi, maac_random, maac_clustered, maac_blocks (MAAC at the paper's scale, hours each on 2 cores;
-killed runs resume from their last checkpoint), cpfa_semi, cpfa_blocks (the full GA, minutes), ddsa. Training
-goes through ``python -m maac_sb3.train`` into runs/paper/ and the results are copied to benchmarks/paper/models/
-with their manifests. Evaluation: 20 seeded 1000-step episodes per cell (world seeds 1000..1019).
+Runs: maac_semi, maac_random, maac_clustered, maac_blocks (MAAC at the paper's scale, hours each on 2 cores; killed
+runs, and runs stopped with Ctrl-C before their budget, resume from their last checkpoint), cpfa_semi, cpfa_blocks
+(the full GA, minutes), ddsa. Training goes through ``python -m maac_sb3.train`` into runs/paper/ and the results
+are copied to benchmarks/paper/models/ with their manifests. Evaluation: 20 seeded 1000-step episodes per cell
+(world seeds 1000..1019).
 """
 
 from __future__ import annotations

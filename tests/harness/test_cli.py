@@ -139,6 +139,32 @@ def test_cli_killed_training_resumes_from_its_last_checkpoint_with_its_replay_bu
     assert (run_dir / f"rl_model_{last + 400}_steps.zip").exists()
 
 
+def test_cli_ctrl_c_saves_the_model_and_a_manifest_that_says_how_far_it_got(tmp_path):
+    """Ctrl-C (SIGINT) stops training the zoo's way: the model is saved; the manifest records the timesteps
+    reached, short of the budget, so reproduce.py --retrain resumes the run rather than calling it done."""
+    logs = tmp_path / "logs"
+    cmd = [sys.executable, "-m", "maac_sb3.train", "--algo", "maac", "--env", ENV, "-f", str(logs), "--eval-freq",
+           "-1", "--save-freq", "400", "--seed", "1", *SMALL, "-n", "100000", *TINY["maac"][2:]]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    run_dir = logs / "maac" / f"{ENV}_1"
+    deadline = time.time() + 240
+    while time.time() < deadline and not list(run_dir.glob("rl_model_*_steps.zip")):
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err[-2000:]
+    from maac_sb3 import MAAC
+    model = MAAC.load(run_dir / f"{ENV}.zip")
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert 400 <= manifest["timesteps"] == model.num_timesteps < manifest["budget_timesteps"] == 100000
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks" / "paper"))
+    import common as C
+
+    paper_run = C.Run("stopped", "maac", ENV, "test", seed=1, folder=str(logs))
+    assert not C.finished(paper_run) and "--resume" in C.train_command(paper_run)
+
+
 @pytest.mark.parametrize("sampler", ["tpe", "nsgaii"])
 def test_cli_optimize_maac_with_the_zoo_machinery(tmp_path, sampler):
     storage = tmp_path / "study.log"

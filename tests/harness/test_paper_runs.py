@@ -1,5 +1,7 @@
-"""benchmarks/paper/common.py: a paper run starts fresh, resumes a killed run from its checkpoint, or is done."""
+"""benchmarks/paper/common.py: a paper run starts fresh, resumes a killed or stopped run from its checkpoint, or is
+done."""
 
+import json
 import sys
 from pathlib import Path
 
@@ -49,6 +51,18 @@ def test_finished_run_is_not_retrained(run):
     folder.mkdir(parents=True)
     (folder / f"{run.env}.zip").write_bytes(b"")
     assert C.train_command(run) == []
+    (folder / "manifest.json").write_text(json.dumps({"timesteps": 500_004, "budget_timesteps": 500_000}))
+    assert C.train_command(run) == []
+
+
+def test_run_stopped_before_its_budget_resumes(run):
+    """Ctrl-C saves the final model (the zoo's way); the manifest says how far it got, and --retrain goes on."""
+    folder = C.run_dir(run)
+    folder.mkdir(parents=True)
+    (folder / f"{run.env}.zip").write_bytes(b"")
+    (folder / "rl_model_300000_steps.zip").write_bytes(b"")
+    (folder / "manifest.json").write_text(json.dumps({"timesteps": 300_012, "budget_timesteps": 500_000}))
+    assert Path(flag(C.train_command(run), "--resume")) == folder
 
 
 def test_sampled_entries_name_the_same_model():
