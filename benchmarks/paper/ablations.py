@@ -7,10 +7,14 @@ Each ablation is maac on ForagingSemiClustered-v0 with the paper's hyperparamete
 its budget (500k transitions unless it says otherwise) into runs/paper/ablations/<name>/ (git-ignored; it resumes
 from its last checkpoint like the paper runs). Its checkpoint at its budget is compared with the paper run's own at
 the same budget (runs/paper/maac/ForagingSemiClustered-v0_1/rl_model_<N>_steps.zip, from
-``reproduce.py --retrain maac_semi``), both acting by
-argmax and by sampling, on the evaluation seeds of every experiment (nothing is tuned on them: each ablation is
-one fixed run). A test episode keeps what the ablation changed in the robots' observation (shared detections),
-not its training episodes' length or reward. Writes benchmarks/results/paper/ablations.{md,csv}.
+``reproduce.py --retrain maac_semi``), both acting by argmax and by sampling, on the evaluation seeds of every
+experiment (nothing is tuned on them: each ablation is one fixed run). A test episode keeps what the ablation
+changed in the robots' observation (shared detections), not its training episodes' length or reward. Writes
+benchmarks/results/paper/ablations.{md,csv}.
+
+The checkpoints are not committed (the run folders are gigabytes with their replay buffers). A row whose
+checkpoint is no longer on disk is kept as the committed ablations.csv has it, what this script measured when
+the checkpoint was there, and the table marks it; a row never measured says "not trained".
 """
 
 from __future__ import annotations
@@ -72,11 +76,43 @@ def test_world(run: C.Run) -> dict:
     return {k: v for k, v in kwargs.items() if k != "max_steps" and not k.startswith("r_")}
 
 
+METRICS = ("at_100", "at_1000", "agent_collisions")
+MODES = (("argmax", True), ("sampled", False))
+CSV = C.RESULTS / "ablations.csv"
+
+
 def evaluate(path: Path, deterministic: bool, episodes: int, env_kwargs: dict) -> dict:
     res = evaluate_model("maac", str(path), None, ENV, episodes, C.MAX_STEPS, C.SEED, env_kwargs=env_kwargs,
                          deterministic=deterministic, progress=False)
     return {"at_100": res.collected_at[:, 0], "at_1000": res.collected_at[:, -1],
             "agent_collisions": res.agent_collisions}
+
+
+def measure(name: str, label: str, budget: int, path: Path, world: dict, episodes: int) -> dict:
+    """One table row: mean and 95 % CI half-width of every metric, by argmax and by sampling."""
+    row = {"name": name, "run": label, "transitions": budget}
+    for mode, deterministic in MODES:
+        for k, v in evaluate(path, deterministic, episodes, world).items():
+            m, h = C.mean_ci(v)
+            row[f"{mode}_{k}"], row[f"{mode}_{k}_ci95"] = round(m, 2), round(h, 4)
+    return row
+
+
+def committed_rows() -> dict[tuple[str, int], dict]:
+    """The rows of the committed ablations.csv by (name, transitions): what was measured while the checkpoints
+    were on disk."""
+    import csv
+
+    if not CSV.exists():
+        return {}
+    with open(CSV, newline="") as f:
+        return {(r["name"], int(r["transitions"])): r for r in csv.DictReader(f)}
+
+
+def cell(row: dict, key: str) -> str:
+    from maac_sb3.evaluate import _pm
+
+    return _pm(float(row[key]), float(row[f"{key}_ci95"]))
 
 
 def main() -> None:
@@ -91,12 +127,12 @@ def main() -> None:
         if cmd:
             print("$ python", " ".join(cmd[1:]), flush=True)
             subprocess.run(cmd, check=True, cwd=C.ROOT)
-    models = []  # (label, budget, checkpoint, test world): the paper run at every budget an ablation uses, first
+    models = []  # (name, label, budget, checkpoint, test world): the paper run at every budget an ablation uses, first
     for budget in sorted({a.budget for a in ABLATIONS.values()}):
-        models.append(("maac_semi (the paper's run, its checkpoint)", budget, at_budget(C.RUNS["maac_semi"], budget),
-                       {}))
-        models += [(f"{name}: {a.note}", budget, at_budget(ablation_run(name), budget), test_world(ablation_run(name)))
-                   for name, a in ABLATIONS.items() if a.budget == budget]
+        models.append(("maac_semi", "maac_semi (the paper's run, its checkpoint)", budget,
+                       at_budget(C.RUNS["maac_semi"], budget), {}))
+        models += [(name, f"{name}: {a.note}", budget, at_budget(ablation_run(name), budget),
+                    test_world(ablation_run(name))) for name, a in ABLATIONS.items() if a.budget == budget]
     ddsa = C.evaluate("ddsa", ENV, args.episodes)
     lines = [f"MAAC on {ENV}: the paper's hyperparameters plus one change, each against the paper's run at the same "
              "budget. " + C.seeds_line(args.episodes), "",
@@ -104,18 +140,23 @@ def main() -> None:
              "by step 1000.", "",
              "| run | transitions | argmax by 100 | argmax by 1000 | sampled by 100 | sampled by 1000 | sampled agent "
              "collisions |", "|---|---:|---:|---:|---:|---:|---:|"]
-    rows = []
-    for label, budget, path, world in models:
-        if path is None:
+    earlier, rows, kept = committed_rows(), [], False
+    for name, label, budget, path, world in models:
+        if path is not None:
+            row, mark = measure(name, label, budget, path, world, args.episodes), ""
+        elif (name, budget) in earlier:
+            row, mark, kept = {**earlier[(name, budget)], "run": label}, " *", True
+        else:
             lines.append(f"| {label} | {budget:,} | not trained | | | | |")
             continue
-        a, s = evaluate(path, True, args.episodes, world), evaluate(path, False, args.episodes, world)
-        lines.append(f"| {label} | {budget:,} | {C.pm(a['at_100'])} | {C.pm(a['at_1000'])} | {C.pm(s['at_100'])} | "
-                     f"{C.pm(s['at_1000'])} | {C.pm(s['agent_collisions'])} |")
-        rows.append({"run": label, "transitions": budget,
-                     **{f"argmax_{k}": round(float(v.mean()), 2) for k, v in a.items()},
-                     **{f"sampled_{k}": round(float(v.mean()), 2) for k, v in s.items()}})
-    C.write_csv(C.RESULTS / "ablations.csv", rows)
+        lines.append(f"| {label} | {budget:,}{mark} | " + " | ".join(
+            cell(row, k) for k in ("argmax_at_100", "argmax_at_1000", "sampled_at_100", "sampled_at_1000",
+                                   "sampled_agent_collisions")) + " |")
+        rows.append(row)
+    if kept:
+        lines += ["", "\\* Kept from the committed ablations.csv: its checkpoint is no longer on disk (run folders "
+                  "are git-ignored), so it was not evaluated again; the row is what this script measured when it was."]
+    C.write_csv(CSV, rows)
     print(C.write_md(C.RESULTS / "ablations.md", "MAAC ablations on semi-clustered", lines))
 
 

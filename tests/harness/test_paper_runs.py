@@ -68,3 +68,26 @@ def test_run_stopped_before_its_budget_resumes(run):
 def test_sampled_entries_name_the_same_model():
     assert C.model_path("maac_semi" + C.SAMPLED) == C.model_path("maac_semi")
     assert C.base_name("maac_semi" + C.SAMPLED) == "maac_semi"
+
+
+def test_ablations_keep_the_rows_whose_checkpoints_are_gone(tmp_path, monkeypatch):
+    """Run folders are git-ignored: an ablation measured earlier keeps its committed row, marked, instead of
+    turning into "not trained" when its checkpoint is not on this disk."""
+    import ablations as A
+
+    monkeypatch.setattr(C, "RESULTS", tmp_path)
+    monkeypatch.setattr(A, "CSV", tmp_path / "ablations.csv")
+    monkeypatch.setattr(A, "at_budget", lambda run, budget: None)  # no checkpoint on disk
+    row = {"name": "horizon_1000", "run": "old label", "transitions": "500000"}
+    for mode in ("argmax", "sampled"):
+        for k in A.METRICS:
+            row[f"{mode}_{k}"], row[f"{mode}_{k}_ci95"] = "53.05", "9.4"
+    C.write_csv(A.CSV, [row])
+    monkeypatch.setattr(sys, "argv", ["ablations.py", "--episodes", "2"])
+    A.main()
+    md = (tmp_path / "ablations.md").read_text()
+    line = next(x for x in md.splitlines() if x.startswith("| horizon_1000:"))
+    assert "| 500,000 * | 53.0 ± 9.4 | 53.0 ± 9.4 |" in line  # the new label, the kept numbers, marked
+    assert "| seed_1: " in md and "not trained" in md and "Kept from the committed ablations.csv" in md
+    kept = A.committed_rows()[("horizon_1000", 500_000)]
+    assert kept["sampled_at_1000"] == "53.05" and kept["run"].startswith("horizon_1000: ")
