@@ -35,12 +35,16 @@ def run() -> str:
         lines += ["", f"**{name}**, means over each {block:,} training transitions of the 100-step training "
                   "episodes' reward (`rollout/ep_rew_mean`, summed over the robots) and collections:", "",
                   "| transitions | reward | collected |", "|---|---:|---:|"]
-        for start in range(0, max(r["step"] for r in curve), block):
+        steps = sorted(r["step"] for r in curve)
+        last, spacing = steps[-1], max(b - a for a, b in zip(steps, steps[1:])) if len(steps) > 1 else 0
+        for start in range(0, last, block):
             part = [r for r in curve if start < r["step"] <= start + block]
             if part:
                 reward = sum(r["rollout/ep_rew_mean"] for r in part) / len(part)
                 collected = sum(r.get("foraging/collected", 0.0) for r in part) / len(part)
-                lines.append(f"| {start / 1e6:.2f}M-{(start + block) / 1e6:.2f}M | {reward:,.0f} | {collected:.1f} |")
+                # a run stopped mid-block: say where its last block ends, not where a full one would
+                end = f"{(start + block) / 1e6:.2f}M" if start + block <= last + spacing else f"{last:,} (partial)"
+                lines.append(f"| {start / 1e6:.2f}M-{end} | {reward:,.0f} | {collected:.1f} |")
     ax1.set(xlabel="training transitions", ylabel="collected per 100-step training episode", title="MAAC")
     ax2.set(xlabel="GA trial", ylabel="best mean collected so far (1000-step episodes)", title="CPFA GA")
     for ax in (ax1, ax2):
