@@ -36,7 +36,9 @@ def run(episodes: int = C.EPISODES) -> str:
             if other in res:
                 base = res[other].block_collisions.mean()
                 fewer = 100 * (base - maac) / base if base else float("nan")
-                lines.append(f"\nMAAC has {fewer:.1f} % fewer block collisions than {other} (paper: {paper} %).")
+                word = "fewer" if fewer >= 0 else "more"
+                lines.append(f"\nMAAC has {abs(fewer):.1f} % {word} block collisions than {other} "
+                             f"(paper: {paper} % fewer).")
     C.write_csv(C.RESULTS / "fig8.csv", rows)
     lines += ["", "A block collision is counted once per contact, however many steps it lasts (the paper's rule)."]
     lines += C.missing_note(list(MODELS.values())) + C.provenance(list(MODELS.values()))
