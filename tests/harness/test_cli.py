@@ -145,7 +145,10 @@ def test_cli_ctrl_c_saves_the_model_and_a_manifest_that_says_how_far_it_got(tmp_
     logs = tmp_path / "logs"
     cmd = [sys.executable, "-m", "maac_sb3.train", "--algo", "maac", "--env", ENV, "-f", str(logs), "--eval-freq",
            "-1", "--save-freq", "400", "--seed", "1", *SMALL, "-n", "100000", *TINY["maac"][2:]]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # a shell without job control starts background jobs with SIGINT ignored, and Python keeps it ignored:
+    # give the child the default disposition so the test holds however the suite was launched (nohup ... &)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     run_dir = logs / "maac" / f"{ENV}_1"
     deadline = time.time() + 240
     while time.time() < deadline and not list(run_dir.glob("rl_model_*_steps.zip")):
