@@ -1,4 +1,4 @@
-"""CPU settings that keep MAAC's updates at full speed.
+"""CPU settings that keep MAAC's updates at full speed: denormals flushed to zero, freed memory kept.
 
 Denormal floats (below 1.2e-38) make the CPU's matmul kernels up to ~150x slower. MAAC's critic produces them:
 with the reference's coupled weight decay in Adam, the weights fed by observation features that never vary (a
@@ -13,6 +13,7 @@ numbers MAAC computes with.
 from __future__ import annotations
 
 import ctypes
+import ctypes.util
 import os
 
 import torch as th
@@ -51,4 +52,36 @@ def flush_denormals() -> bool:
     ok = len(flags) == n and all(flags)
     if ok:
         _done_for.add(n)
+    return ok
+
+
+# glibc mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3
+_malloc_done = False
+
+
+def keep_freed_memory() -> bool:
+    """Ask glibc's malloc to reuse freed memory instead of handing it back to the kernel.
+
+    An update round allocates and frees some thirty 3 MB activations. glibc serves blocks that size with a fresh
+    ``mmap`` (or trims them off the heap's top when freed), so every round page-faults about 3,000-4,600 times
+    while the kernel zeroes the new pages; on our 2-core VM that was ~5 ms of a ~70 ms round. Raising the mmap
+    and trim thresholds (to 32 MB and 1 GB) keeps such blocks on the heap for reuse: measured 0.2 faults a
+    round afterwards (benchmarks/results/maac_update.md). The process's resident memory then holds at most
+    what one round's peak needed. Returns False where the C library is not glibc (nothing is changed).
+    """
+    global _malloc_done
+    if _malloc_done:
+        return True
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name) if name else None
+        mallopt = libc.mallopt if libc is not None else None
+    except (OSError, AttributeError):
+        return False
+    if mallopt is None:
+        return False
+    ok = all(mallopt(param, value) == 1 for param, value in (
+        (_M_MMAP_THRESHOLD, 32 << 20), (_M_TRIM_THRESHOLD, 1 << 30), (_M_TOP_PAD, 64 << 20)))
+    _malloc_done = ok
     return ok

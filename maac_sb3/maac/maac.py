@@ -19,7 +19,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 
 from maac_sb3.common.contract import EnvContractError, check_spaces
-from maac_sb3.common.perf import flush_denormals
+from maac_sb3.common.perf import flush_denormals, keep_freed_memory
 from maac_sb3.maac.buffers import MAACReplayBuffer, MAACReplayBufferSamples
 from maac_sb3.maac.policies import (BatchMoments, MAACPolicy, PolicySample, actor_parameters_per_agent_clip,
                                     attention_entropy, batch_moments, sample_actions)
@@ -226,8 +226,10 @@ class MAAC(OffPolicyAlgorithm):
         return contextlib.nullcontext()
 
     def train(self, gradient_steps: int, batch_size: int = 1024) -> None:
-        if getattr(self, "flush_denormals", True) and self.device.type == "cpu":
-            flush_denormals()
+        if self.device.type == "cpu":
+            keep_freed_memory()
+            if getattr(self, "flush_denormals", True):
+                flush_denormals()
         if self.steps_per_update is not None:
             gradient_steps, self._pending_rounds = self._pending_rounds, 0
         if gradient_steps <= 0:

@@ -23,6 +23,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from maac_sb3.common.contract import check_spaces
+from maac_sb3.maac.attention import attention
 
 BN_EPS = 1e-5  # nn.BatchNorm1d default
 BN_MOMENTUM = 0.1  # nn.BatchNorm1d default
@@ -154,7 +155,7 @@ class CriticOutput(NamedTuple):
     q: th.Tensor  # (N, B) Q_i(o, a) of the taken actions
     all_q: th.Tensor  # (N, B, A) Q_i(o, (a_-i, b)) for every action b of agent i
     attention: th.Tensor  # (B, h, N, N) weights agent i (row) puts on agent j (column); diagonal is 0
-    # scalar: sum over agents and heads of mean(raw logits^2), the reference's attention reg (0 under no_grad)
+    # scalar: sum over agents and heads of mean(raw logits^2), the reference's attention reg
     attention_logit_sq: th.Tensor
 
 
@@ -202,8 +203,7 @@ class AttentionCritic(nn.Module):
         ``moments``: ``batch_moments(obs)`` if already computed (the critic always normalises with batch
         statistics: the reference never puts it in eval mode).
         """
-        n, b, _ = obs.shape
-        h, d, hidden = self.heads, self.head_dim, self.hidden_dim
+        hidden = self.hidden_dim
         obs_n = (moments if moments is not None else batch_moments(obs)).normalized
         act_in = onehot_moments(actions_onehot) if self.normalize_actions else actions_onehot
         # in-place leaky ReLUs: the matmuls before them do not need their outputs for the backward pass
@@ -212,20 +212,8 @@ class AttentionCritic(nn.Module):
         keys = self.key(e)
         values = F.leaky_relu(self.value(e), inplace=True)
         queries = self.query(s)
-        # (N, B, H) -> (B, h, N, d)
-        keys, values, queries = (x.reshape(n, b, h, d).permute(1, 2, 0, 3) for x in (keys, values, queries))
-        # logits with the attended-to agent j leading, (N_j, B, h, N_i): a softmax over a leading axis is ~20x
-        # faster on CPU than over a trailing axis of 6
-        logits = th.matmul(keys, queries.transpose(-1, -2)).permute(2, 0, 1, 3)
-        # reference reg: sum_i sum_heads mean_{b, j != i} logits^2 (raw logits, before the 1/sqrt(d))
-        if th.is_grad_enabled():  # only the critic update uses it
-            logit_sq = logits.square().masked_fill(self.self_mask_j, 0.0).sum() / (b * (n - 1))
-        else:
-            logit_sq = logits.new_zeros(())
-        weights = th.softmax((logits / math.sqrt(d)).masked_fill(self.self_mask_j, float("-inf")), dim=0)
-        weights = weights.permute(1, 2, 3, 0)  # (B, h, N_i, N_j)
-        attended = th.matmul(weights, values)  # (B, h, N_i, d)
-        x = attended.permute(2, 0, 1, 3).reshape(n, b, h * d)  # heads side by side, head 0 first
+        # logits, softmax over the other agents and weighted values in one fused pass (maac_sb3/maac/attention.py)
+        x, weights, logit_sq = attention(queries, keys, values, self.heads, self.self_mask_j)
         w1 = self.q_hidden.weight  # (N, 2H, H): rows [s_i | x_i]; two matmuls instead of a concatenation
         hid = th.baddbmm(th.bmm(s, w1[:, :hidden]).add_(self.q_hidden.bias), x, w1[:, hidden:])
         hid = F.leaky_relu(hid, inplace=True)

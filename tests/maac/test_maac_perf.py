@@ -10,3 +10,18 @@ def test_maac_flush_denormals_in_every_thread():
     a = th.ones(4096, 256)
     w = th.full((256, 256), 1e-39)  # denormal: with DAZ in every thread the product is exactly 0
     assert th.count_nonzero(a @ w) == 0
+
+
+def test_maac_keep_freed_memory_stops_page_faults_on_reused_activations():
+    import resource
+
+    from maac_sb3.common.perf import keep_freed_memory
+
+    assert keep_freed_memory()
+    for _ in range(3):  # warm up: the heap grows once to hold the blocks
+        th.empty(6 * 1024 * 128).fill_(1.0)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(50):  # 3 MB activations allocated, touched and freed, as an update round does
+        th.empty(6 * 1024 * 128).fill_(1.0)
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+    assert faults < 50 * 768 / 10  # without it every block is fresh memory: 768 faults (4 KB pages) each

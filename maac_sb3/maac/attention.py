@@ -1,0 +1,219 @@
+"""The critic's attention core on CPU in one fused pass: logits, softmax over the other agents, weighted values.
+
+The reference computes, for every agent i, head k and batch row b, ``softmax_j (q_i . k_j / sqrt(d))`` over the
+other agents j != i and the weighted sum of their values (shared/reference/maac.md §1.1, step 3). With 6 agents
+and 32 units per head that is 4096 products of a 6x32 and a 32x6 matrix: torch runs them as tiny batched
+matmuls on permuted copies of the keys, queries and values, and its backward pass copies them again. These
+numba kernels read the agent-major projections ``(N, B, H)`` as they come out of the linear maps, keep each
+row's 6x6 logits in registers, and write the attended values back in the same layout: no permutes, no
+intermediate tensors but the attention weights and raw logits (``(B, h, N, N)``, kept for the backward pass
+and for logging).
+
+Same numbers as the torch formulation to float round-off (tests/maac/test_maac_critic.py compares both, and the
+loop reference, in float64). Used for float32 and float64 tensors on CPU; other devices and dtypes (bf16
+autocast) take :func:`attention_torch`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch as th
+from numba import njit
+
+
+_OPTS = dict(fastmath=True, cache=True, nogil=True)
+
+
+@njit(inline="always", **_OPTS)
+def _forward_row(q, k, v, heads, scale, x, weights, raw, b):  # pragma: no cover - compiled
+    """Row b of the forward pass; returns its sum over i != j of the raw logits squared."""
+    n, _, hidden = q.shape
+    d = hidden // heads
+    zero = q.dtype.type(0.0)
+    sq = 0.0
+    wb = weights[b]
+    rb = raw[b]
+    for i in range(n):
+        qi = q[i, b]
+        for j in range(n):
+            if j == i:
+                for h in range(heads):
+                    rb[h, i, j] = zero
+                continue
+            kj = k[j, b]
+            for h in range(heads):
+                o = h * d
+                acc = zero
+                for c in range(d):
+                    acc += qi[o + c] * kj[o + c]
+                rb[h, i, j] = acc
+                sq += acc * acc
+        for h in range(heads):  # softmax over j != i of the scaled logits
+            top = -np.inf
+            for j in range(n):
+                if j != i and rb[h, i, j] * scale > top:
+                    top = rb[h, i, j] * scale
+            total = zero
+            for j in range(n):
+                if j == i:
+                    wb[h, i, j] = zero
+                else:
+                    wb[h, i, j] = np.exp(rb[h, i, j] * scale - top)
+                    total += wb[h, i, j]
+            for j in range(n):
+                wb[h, i, j] /= total
+        xi = x[i, b]
+        for c in range(hidden):
+            xi[c] = zero
+        for j in range(n):
+            if j == i:
+                continue
+            vj = v[j, b]
+            for h in range(heads):
+                o = h * d
+                w = wb[h, i, j]
+                for c in range(d):
+                    xi[o + c] += w * vj[o + c]
+    return sq
+
+
+def _forward_batch(q, k, v, heads, scale, x, weights, raw):  # pragma: no cover - compiled
+    """q, k, v, x: (N, B, H); weights, raw: (B, h, N, N). Returns the sum over rows, heads and i != j of the
+    raw logits squared."""
+    sq = 0.0
+    for b in range(q.shape[1]):
+        sq += _forward_row(q, k, v, heads, scale, x, weights, raw, b)
+    return sq
+
+
+@njit(inline="always", **_OPTS)
+def _backward_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b):  # pragma: no cover - compiled
+    """Row b of the backward pass, accumulated into dq, dk, dv; ``g`` is (h, N) scratch."""
+    n, _, hidden = q.shape
+    heads = weights.shape[1]
+    d = hidden // heads
+    zero = q.dtype.type(0.0)
+    two_reg = q.dtype.type(2.0 * reg)
+    wb = weights[b]
+    rb = raw[b]
+    for i in range(n):
+        dxi = dx[i, b]
+        for j in range(n):  # d loss / d weight_ij = dx_i . v_j, and the values' gradient
+            if j == i:
+                for h in range(heads):
+                    g[h, j] = zero
+                continue
+            vj = v[j, b]
+            dvj = dv[j, b]
+            for h in range(heads):
+                o = h * d
+                w = wb[h, i, j]
+                acc = zero
+                for c in range(d):
+                    acc += dxi[o + c] * vj[o + c]
+                    dvj[o + c] += w * dxi[o + c]
+                g[h, j] = acc
+        # softmax backward, the 1/sqrt(d) scaling and the regulariser: d loss / d raw logit
+        for h in range(heads):
+            dot = zero
+            for j in range(n):
+                dot += wb[h, i, j] * g[h, j]
+            for j in range(n):
+                g[h, j] = wb[h, i, j] * (g[h, j] - dot) * scale + two_reg * rb[h, i, j]
+        qi = q[i, b]
+        dqi = dq[i, b]
+        for j in range(n):
+            if j == i:
+                continue
+            kj = k[j, b]
+            dkj = dk[j, b]
+            for h in range(heads):
+                o = h * d
+                gh = g[h, j]
+                for c in range(d):
+                    dqi[o + c] += gh * kj[o + c]
+                    dkj[o + c] += gh * qi[o + c]
+
+
+def _backward_batch(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragma: no cover - compiled
+    """Gradients of the forward pass into dq, dk, dv (N, B, H), which must start at zero. ``reg`` is the
+    gradient of the loss with respect to each raw logit's square (the attention regulariser's weight)."""
+    g = np.empty((weights.shape[1], q.shape[0]), dtype=q.dtype)
+    for b in range(q.shape[1]):
+        _backward_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b)
+
+
+# one thread: a parallel build over chunks of rows measured no faster on 2 cores (torch's OpenMP threads hold them)
+_forward_kernel = njit(**_OPTS)(_forward_batch)
+_backward_kernel = njit(**_OPTS)(_backward_batch)
+
+
+def _np(t: th.Tensor) -> np.ndarray:
+    return t.detach().contiguous().numpy()
+
+
+class _FusedAttention(th.autograd.Function):
+    @staticmethod
+    def forward(ctx, queries, keys, values, heads):
+        q, k, v = (x.detach().contiguous() for x in (queries, keys, values))
+        n, b, hidden = q.shape
+        scale = 1.0 / math.sqrt(hidden // heads)
+        x = th.empty_like(q)
+        weights = q.new_empty(b, heads, n, n)
+        raw = q.new_empty(b, heads, n, n)
+        sq = _forward_kernel(q.numpy(), k.numpy(), v.numpy(), heads, scale, x.numpy(), weights.numpy(), raw.numpy())
+        ctx.save_for_backward(q, k, v, weights, raw)
+        ctx.scale, ctx.count = scale, b * (n - 1)
+        ctx.mark_non_differentiable(weights)
+        return x, weights, q.new_tensor(sq / (b * (n - 1)))
+
+    @staticmethod
+    def backward(ctx, dx, _dweights, dlogit_sq):
+        q, k, v, weights, raw = ctx.saved_tensors
+        if dx is None:
+            dx = th.zeros_like(q)
+        reg = 0.0 if dlogit_sq is None else float(dlogit_sq) / ctx.count
+        dq, dk, dv = th.zeros_like(q), th.zeros_like(k), th.zeros_like(v)
+        _backward_kernel(q.numpy(), k.numpy(), v.numpy(), weights.numpy(), raw.numpy(), _np(dx), ctx.scale, reg,
+                         dq.numpy(), dk.numpy(), dv.numpy())
+        return dq, dk, dv, None
+
+
+def attention_torch(queries: th.Tensor, keys: th.Tensor, values: th.Tensor, heads: int, self_mask_j: th.Tensor
+                    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    """The same attention in torch operators (any device and dtype). Arguments as :func:`attention`;
+    ``self_mask_j`` is the (N, 1, 1, N) boolean identity that masks an agent out of its own softmax."""
+    n, b, hidden = queries.shape
+    d = hidden // heads
+    # (N, B, H) -> (B, h, N, d)
+    keys, values, queries = (x.reshape(n, b, heads, d).permute(1, 2, 0, 3) for x in (keys, values, queries))
+    # logits with the attended-to agent j leading, (N_j, B, h, N_i): a softmax over a leading axis is ~20x
+    # faster on CPU than over a trailing axis of 6
+    logits = th.matmul(keys, queries.transpose(-1, -2)).permute(2, 0, 1, 3)
+    logit_sq = logits.square().masked_fill(self_mask_j, 0.0).sum() / (b * (n - 1))
+    weights = th.softmax((logits / math.sqrt(d)).masked_fill(self_mask_j, float("-inf")), dim=0)
+    weights = weights.permute(1, 2, 3, 0)  # (B, h, N_i, N_j)
+    attended = th.matmul(weights, values)  # (B, h, N_i, d)
+    x = attended.permute(2, 0, 1, 3).reshape(n, b, hidden)  # heads side by side, head 0 first
+    return x, weights, logit_sq
+
+
+def fused_available(*tensors: th.Tensor) -> bool:
+    """The numba kernels serve CPU float32 and float64 tensors."""
+    return all(t.device.type == "cpu" and t.dtype in (th.float32, th.float64) for t in tensors)
+
+
+def attention(queries: th.Tensor, keys: th.Tensor, values: th.Tensor, heads: int, self_mask_j: th.Tensor
+              ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    """Multi-head attention of every agent over the others.
+
+    ``queries``, ``keys``, ``values``: (N, B, H), heads side by side along H (head k is units k*d .. k*d+d-1).
+    Returns the attended values x (N, B, H) in the same layout, the weights (B, h, N_i, N_j) (zero on the
+    diagonal) and the attention regulariser ``sum_{heads, i != j} mean_b(raw logit^2) / (N - 1)``
+    (the raw logits are ``q . k`` before the 1/sqrt(d) scaling).
+    """
+    if fused_available(queries, keys, values):
+        return _FusedAttention.apply(queries, keys, values, heads)
+    return attention_torch(queries, keys, values, heads, self_mask_j)

@@ -1,0 +1,45 @@
+"""The fused numba attention core against the same attention in torch operators: outputs and gradients.
+
+The critic tests (test_maac_critic.py) pin the whole critic, with the fused core, to the per-agent loop
+reference in float64; these pin the core alone, in float32 as training runs it and in float64, on shapes
+other than the paper's, and with the regulariser's gradient.
+"""
+
+import pytest
+import torch as th
+
+from maac_sb3.maac import attention as A
+
+
+def _inputs(n, b, heads, d, dtype, seed):
+    g = th.Generator().manual_seed(seed)
+    q, k, v = (th.randn(n, b, heads * d, generator=g, dtype=dtype).requires_grad_() for _ in range(3))
+    grad_x = th.randn(n, b, heads * d, generator=g, dtype=dtype)
+    return q, k, v, grad_x
+
+
+@pytest.mark.parametrize("dtype", [th.float64, th.float32])
+@pytest.mark.parametrize("n, b, heads, d", [(6, 64, 4, 32), (2, 7, 1, 3), (4, 33, 2, 5)])
+def test_maac_fused_attention_matches_torch(dtype, n, b, heads, d):
+    q, k, v, grad_x = _inputs(n, b, heads, d, dtype, seed=n + b)
+    mask = th.eye(n, dtype=th.bool).view(n, 1, 1, n)
+    results = []
+    for fn in (A.attention_torch, lambda *a: A._FusedAttention.apply(*a[:4])):
+        x, weights, logit_sq = fn(q, k, v, heads, mask)
+        loss = (x * grad_x).sum() + 0.37 * logit_sq  # the regulariser's gradient flows too
+        results.append((x.detach(), weights, logit_sq.detach(), th.autograd.grad(loss, (q, k, v))))
+    (x0, w0, r0, g0), (x1, w1, r1, g1) = results
+    tol = {} if dtype == th.float64 else {"rtol": 1e-4, "atol": 1e-5}
+    th.testing.assert_close(x1, x0, **tol)
+    th.testing.assert_close(w1, w0, **tol)
+    th.testing.assert_close(r1, r0, **tol)
+    for a, b_ in zip(g1, g0):
+        th.testing.assert_close(a, b_, **tol)
+    assert th.all(w1.diagonal(dim1=-2, dim2=-1) == 0)  # no agent attends to itself
+    th.testing.assert_close(w1.sum(-1), th.ones_like(w1.sum(-1)))
+
+
+def test_maac_attention_dispatch():
+    q = th.zeros(3, 4, 8)
+    assert A.fused_available(q, q.double())
+    assert not A.fused_available(q, q.bfloat16())  # bf16 autocast takes the torch operators
