@@ -24,11 +24,12 @@ import time
 import numpy as np
 
 from maac_sb3.common.evaluation import EpisodeResults, mean_ci, run_episodes
-from maac_sb3.common.vec_env import ForagingVecEnv
+from maac_sb3.common.seeds import TEST_SEED
+from maac_sb3.common.vec_env import ForagingVecEnv, config_for
 from maac_sb3.zoo import (ALGORITHMS, HarnessError, check_env_id, check_model_fits, evaluation_env_kwargs,
                           find_model, load_for_predict, user_errors)
 
-DEFAULT_SEED = 1000  # training worlds use seed + i and EvalCallback seed + 10_000 (maac_sb3/zoo.py)
+DEFAULT_SEED = TEST_SEED  # the test worlds (maac_sb3/common/seeds.py): comparable with the published tables
 
 
 def parse_env_kwargs(pairs: list[str] | None) -> dict:
@@ -52,8 +53,9 @@ def evaluate(algo: str, model_path: str, run_dir: str | None, env_id: str, episo
              progress: bool = True) -> EpisodeResults:
     """Evaluate one saved model on ``episodes`` seeded worlds; returns the per-episode metrics.
 
-    The world is ``env_id`` with the training run's env kwargs (``run_dir``'s saved config, if any), then
-    ``env_kwargs``, then ``max_steps``."""
+    The world is ``env_id``'s test world for the training run (``run_dir``'s saved config, if any: what its robots
+    observe is kept, its resource count, episode length and reward are not), then ``env_kwargs``, then
+    ``max_steps``."""
     kwargs = evaluation_env_kwargs(algo, run_dir, env_id, env_kwargs, max_steps)
     model = load_for_predict(algo, model_path)
     env = ForagingVecEnv(episodes, env_id, **kwargs)
@@ -201,11 +203,16 @@ def main(argv: list[str] | None = None) -> dict[str, EpisodeResults]:
             t = time.perf_counter()
             results[name] = evaluate(algo, path, run_dir, env_id, args.episodes, args.max_steps, args.seed,
                                      env_kwargs, not args.stochastic, progress=not args.no_progress)
-            sources[name] = {"model": path, "seconds": round(time.perf_counter() - t, 2)}
+            world = config_for(env_id, **evaluation_env_kwargs(algo, run_dir, env_id, env_kwargs, args.max_steps))
+            sources[name] = {"model": path, "seconds": round(time.perf_counter() - t, 2),
+                             "world": f"{world.n_resources} resources, {world.max_steps} steps"}
     except user_errors() as err:
         raise SystemExit(f"maac_sb3.evaluate: error: {err}") from None
     seeds = args.seed + np.arange(args.episodes)
     print(format_table(results, env_id, seeds))
+    print("\nWorld: " + "; ".join(f"{n}: {src['world']}" for n, src in sources.items())
+          + " (a model trained on fewer resources or shorter episodes is tested in the env id's world; "
+            "--env-kwargs changes it)")
     out_dir = args.output or (os.path.join(args.folder, "comparisons") if args.compare else run_dir)
     stem = f"evaluation_{'_'.join(results) + '_' if args.compare else ''}{env_id}_{args.episodes}ep_seed{args.seed}"
     meta = dict(env=env_id, episodes=args.episodes, max_steps=args.max_steps, seeds=seeds.tolist(),

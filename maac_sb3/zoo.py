@@ -28,10 +28,12 @@ import rl_zoo3.hyperparams_opt as zoo_hpo
 import rl_zoo3.utils as zoo_utils
 from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
-from maac_sb3.common.callbacks import AtomicCheckpointCallback, ForagingMetricsCallback
+from maac_sb3.common.callbacks import AtomicCheckpointCallback, ForagingMetricsCallback, ValidationCallback
+from maac_sb3.common.evaluation import test_world_kwargs
+from maac_sb3.common.seeds import EVAL_CALLBACK_OFFSET, validation_seeds
 from maac_sb3.common.vec_env import ForagingVecEnv, config_for
 from maac_sb3.maac import MAAC
 from maac_sb3.scripted import CPFA, DDSA
@@ -295,8 +297,9 @@ class ForagingExperimentManager(ExperimentManager):
 
             with open(os.path.join(self.params_path, "config.yml")) as f:
                 saved = dict(yaml.load(f, Loader=yaml.UnsafeLoader))
-            self.env_kwargs = self.eval_env_kwargs = recorded_world(self.save_path, self.env_id, self.algo,
-                                                                    dict(saved.get("env_kwargs") or {}))
+            self.env_kwargs = recorded_world(self.save_path, self.env_id, self.algo,
+                                             dict(saved.get("env_kwargs") or {}))
+            self.eval_env_kwargs = test_world_kwargs(self.env_kwargs)
             print(f"Resuming with the run's hyperparameters: {saved}")
             return {**saved, "env_kwargs": self.env_kwargs}, saved
         cli_env_kwargs = dict(self.env_kwargs)
@@ -304,8 +307,8 @@ class ForagingExperimentManager(ExperimentManager):
         hyperparams, saved = super().read_hyperparameters()
         merged = {**(hyperparams.get("env_kwargs") or {}), **cli_env_kwargs}
         hyperparams["env_kwargs"] = saved["env_kwargs"] = merged
-        if self._eval_env_kwargs_args is None:
-            self.eval_env_kwargs = merged
+        if self._eval_env_kwargs_args is None:  # evaluation and validation run in the test world
+            self.eval_env_kwargs = test_world_kwargs(merged)
         unknown = sorted(set(hyperparams) - ZOO_KEYS - constructor_arguments(self.algo))
         if unknown:
             valid = sorted(constructor_arguments(self.algo) | ZOO_KEYS)
@@ -323,7 +326,7 @@ class ForagingExperimentManager(ExperimentManager):
         log_dir = None if eval_env or no_log else self.save_path
         monitor = os.path.join(log_dir, "monitor.csv") if log_dir else None
         kwargs = self.eval_env_kwargs if eval_env else self.env_kwargs
-        seed = None if self.seed is None else self.seed + (10_000 if eval_env else 0)
+        seed = None if self.seed is None else self.seed + (EVAL_CALLBACK_OFFSET if eval_env else 0)
         return make_venv(self.algo, self.env_id, n_envs, seed, kwargs, monitor)
 
     def create_callbacks(self):
@@ -336,6 +339,11 @@ class ForagingExperimentManager(ExperimentManager):
                     save_replay_buffer=self.algo == "maac", keep_buffers=2,
                     on_save=lambda model: write_manifest(self.save_path, self.algo, self.env_id, self.seed,
                                                          self.n_timesteps, model, self._started))
+            elif isinstance(cb, EvalCallback) and self.algo == "maac":  # --eval-freq: validation worlds
+                cb.eval_env.close()
+                self.callbacks[i] = ValidationCallback(
+                    config_for(self.env_id, **self.eval_env_kwargs), eval_freq=cb.eval_freq,
+                    seeds=validation_seeds(self.n_eval_episodes), save_path=self.save_path, verbose=self.verbose)
         self.callbacks.append(ForagingMetricsCallback(agents_per_world=agents if self.algo == "ppo" else 1))
 
     def _save_config(self, saved_hyperparams: dict[str, Any]) -> None:
@@ -449,9 +457,11 @@ def trained_env_kwargs(run_dir: str | None, env_id: str | None = None) -> dict:
 
 def evaluation_env_kwargs(algo: str, run_dir: str | None, env_id: str, overrides: dict | None,
                           max_steps: int) -> dict:
-    """The world a saved model is evaluated or watched in: the run's training env kwargs, then ``overrides``,
-    then ``max_steps``, in the algorithm's action mode."""
-    return harness_env_kwargs(algo, {**trained_env_kwargs(run_dir, env_id), **(overrides or {}),
+    """The world a saved model is evaluated or watched in: the test world of the run's training env kwargs
+    (the env id's world, with what the robots observe kept from training and the training-only fields, such as
+    the resource count and episode length, at their defaults: ``test_world_kwargs``), then ``overrides``, then
+    ``max_steps``, in the algorithm's action mode."""
+    return harness_env_kwargs(algo, {**test_world_kwargs(trained_env_kwargs(run_dir, env_id)), **(overrides or {}),
                                      "max_steps": max_steps})
 
 

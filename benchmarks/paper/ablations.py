@@ -28,9 +28,11 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common as C  # noqa: E402
 
+from maac_sb3.common.evaluation import test_world_kwargs  # noqa: E402
 from maac_sb3.evaluate import evaluate as evaluate_model, parse_env_kwargs  # noqa: E402
 
 BUDGET = 500_000
+GRID_BUDGET = 1_000_000  # 500k is too early to judge a training world
 ENV = C.LAYOUT_IDS["semi-clustered"]
 
 
@@ -54,6 +56,23 @@ ABLATIONS = {
     "seed_1": Ablation("nothing: the paper's run with training seed 1 (how much a seed moves the numbers)", seed=1),
     "buffer_1_5M": Ablation("a replay buffer as large as the run (1.5M transitions; the paper's 1M starts "
                             "overwriting at 1M)", params=("buffer_size:1500000",), budget=1_500_000),
+    # the training-world grid (issue: train as the paper did): 1M transitions each, tested on the 256-resource world
+    # centre: 48 resources (the paper code's small semi-clustered world, our pile split), the paper code's update
+    # rate (4 rounds per 200 transitions), 100-step episodes; each other row changes one of the three
+    "n48_spu200": Ablation("48 training resources and the paper code's update rate (4 rounds per 200 transitions)",
+                           env_kwargs=("n_resources:48",), params=("steps_per_update:200",), budget=GRID_BUDGET),
+    "n256_spu200": Ablation("256 training resources (the test world's), 4 rounds per 200 transitions",
+                            params=("steps_per_update:200",), budget=GRID_BUDGET),
+    "n24_spu200": Ablation("24 training resources, 4 rounds per 200 transitions",
+                           env_kwargs=("n_resources:24",), params=("steps_per_update:200",), budget=GRID_BUDGET),
+    "n96_spu200": Ablation("96 training resources, 4 rounds per 200 transitions",
+                           env_kwargs=("n_resources:96",), params=("steps_per_update:200",), budget=GRID_BUDGET),
+    "n48": Ablation("48 training resources, the reference's update rate (4 rounds per 100 transitions)",
+                    env_kwargs=("n_resources:48",), budget=GRID_BUDGET),
+    "n48_len200_spu200": Ablation("48 training resources, 200-step training episodes (the paper code's 48-resource "
+                                  "run), 4 rounds per 200 transitions",
+                                  env_kwargs=("n_resources:48", "max_steps:200"), params=("steps_per_update:200",),
+                                  budget=GRID_BUDGET),
 }
 
 
@@ -71,9 +90,9 @@ def at_budget(run: C.Run, budget: int) -> Path | None:
 
 def test_world(run: C.Run) -> dict:
     """The ablation's world changes that a test episode keeps: what the robots observe (shared detections), not
-    the training episodes' length (tests are 1000 steps) and not the reward (tests count resources)."""
-    kwargs = parse_env_kwargs(list(run.env_kwargs))
-    return {k: v for k, v in kwargs.items() if k != "max_steps" and not k.startswith("r_")}
+    the training episodes' length (tests are 1000 steps), their resource count (tests have the paper's 256)
+    or the reward (tests count resources)."""
+    return test_world_kwargs(parse_env_kwargs(list(run.env_kwargs)))
 
 
 METRICS = ("at_100", "at_1000", "agent_collisions")
@@ -119,6 +138,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--train", nargs="*", default=[], metavar="NAME", help=f"train these first: {', '.join(ABLATIONS)}")
     p.add_argument("--episodes", type=int, default=C.EPISODES)
+    p.add_argument("--skip-evaluation", action="store_true", help="train only (a queue of runs evaluates once, after)")
     args = p.parse_args()
     for name in args.train:
         if name not in ABLATIONS:
@@ -127,6 +147,8 @@ def main() -> None:
         if cmd:
             print("$ python", " ".join(cmd[1:]), flush=True)
             subprocess.run(cmd, check=True, cwd=C.ROOT)
+    if args.skip_evaluation:
+        return
     models = []  # (name, label, budget, checkpoint, test world): the paper run at every budget an ablation uses, first
     for budget in sorted({a.budget for a in ABLATIONS.values()}):
         models.append(("maac_semi", "maac_semi (the paper's run, its checkpoint)", budget,

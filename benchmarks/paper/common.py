@@ -18,6 +18,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from maac_sb3.common.seeds import TEST_EPISODES, TEST_SEED, VALIDATION_EPISODES
+
 
 ROOT = Path(__file__).resolve().parents[2]
 MODELS = ROOT / "benchmarks" / "paper" / "models"
@@ -25,8 +27,8 @@ RESULTS = ROOT / "benchmarks" / "results" / "paper"
 # training folders, git-ignored (checkpoints and replay buffers are large), relative to the repository root
 # (the commands' cwd), as the commands name them
 RUNS_REL = Path("runs") / "paper"
-EPISODES = 20  # the paper averages 10; the issue asks for at least 20
-SEED = 1000  # evaluation world seeds 1000..1019, never used in training (training uses seed + i, GA its own)
+EPISODES = TEST_EPISODES  # 20; the paper averages 10
+SEED = TEST_SEED  # the test worlds 1000..1019 (maac_sb3/common/seeds.py): never trained or selected on
 MAX_STEPS = 1000  # the paper's test episodes
 
 LAYOUT_IDS = {"random": "ForagingRandom-v0", "semi-clustered": "ForagingSemiClustered-v0",
@@ -103,11 +105,13 @@ def train_command(run: Run) -> list[str]:
     if finished(run):
         return []
     cmd = [sys.executable, "-m", "maac_sb3.train", "--algo", run.algo, "--env", run.env, "-f", run.folder,
-           "--seed", str(run.seed), "-tb", str(Path(run.folder) / "tb"), "--eval-freq", "-1"]
+           "--seed", str(run.seed), "-tb", str(Path(run.folder) / "tb")]
+    if run.algo != "maac":
+        cmd += ["--eval-freq", "-1"]
     if run.budget is not None:
         cmd += ["-n", str(run.budget)]
-    if run.algo == "maac":
-        cmd += ["--save-freq", "100000"]
+    if run.algo == "maac":  # checkpoints, and validation on the validation worlds, every 100k transitions
+        cmd += ["--save-freq", "100000", "--eval-freq", "100000", "--eval-episodes", str(VALIDATION_EPISODES)]
     if run.algo == "cpfa":
         cmd += ["--storage", str(Path(run.folder) / f"{run.name}.log"), "--study-name", run.name]
     if run.algo == "ddsa":

@@ -121,3 +121,84 @@ class AtomicCheckpointCallback(CheckpointCallback):
         if self.verbose >= 1:
             print(f"Saving model checkpoint to {path}")
         return True
+
+
+class ValidationCallback(BaseCallback):
+    """Model selection that never touches the test worlds: every ``eval_freq`` calls (vector steps), run the
+    model on the validation worlds (maac_sb3/common/seeds.py) of the test world, keep the best.
+
+    Each evaluation runs one 1000-step episode (the test world's length) per validation seed, acting by argmax
+    (``deterministic``), and measures the resources collected by the episode's end. It logs
+    ``validation/collected`` (mean), ``validation/collected_ci95`` and ``validation/best`` to TensorBoard,
+    appends a row to ``<save_path>/validation.csv`` and saves the model as ``<save_path>/best_model.zip``
+    (what ``evaluate --load-best`` and ``enjoy --load-best`` load) whenever the mean beats every earlier one.
+    A resumed run reads its ``validation.csv`` back, so the best of all its segments is kept.
+
+    :param config: the world to validate in (the test world: maac_sb3.common.evaluation.test_world_kwargs)
+    :param eval_freq: callback calls (vector steps) between evaluations
+    :param seeds: validation world seeds (default ``seeds.validation_seeds()``)
+    :param save_path: the run folder (None: log only)
+    """
+
+    FIELDS = ("timesteps", "collected", "collected_ci95", "best", "seconds")
+
+    def __init__(self, config, eval_freq: int, seeds=None, save_path: str | None = None,
+                 deterministic: bool = True, verbose: int = 1):
+        super().__init__(verbose)
+        from maac_sb3.common.seeds import validation_seeds
+
+        self.config, self.eval_freq, self.save_path = config, int(eval_freq), save_path
+        self.seeds = np.asarray(validation_seeds() if seeds is None else seeds)
+        self.deterministic = deterministic
+        self.best = -np.inf
+
+    @property
+    def csv_path(self) -> str | None:
+        return os.path.join(self.save_path, "validation.csv") if self.save_path else None
+
+    def _init_callback(self) -> None:
+        import csv
+
+        if self.csv_path and os.path.exists(self.csv_path):  # a resumed run: the best of earlier segments stands
+            with open(self.csv_path, newline="") as f:
+                self.best = max([float(r["collected"]) for r in csv.DictReader(f)], default=-np.inf)
+
+    def _on_step(self) -> bool:
+        if self.eval_freq <= 0 or self.n_calls % self.eval_freq != 0:
+            return True
+        self.validate()
+        return True
+
+    def validate(self) -> float:
+        import csv
+        import time
+
+        from maac_sb3.common.evaluation import mean_ci, run_episodes
+
+        start = time.perf_counter()
+        res = run_episodes(self.model, self.seeds, config=self.config, deterministic=self.deterministic)
+        mean, half = mean_ci(res.collected)
+        improved = mean > self.best
+        if improved:
+            self.best = mean
+            if self.save_path:
+                path = os.path.join(self.save_path, "best_model.zip")
+                self.model.save(path + ".part")
+                os.replace(path + ".part", path)
+        seconds = time.perf_counter() - start
+        self.logger.record("validation/collected", mean)
+        self.logger.record("validation/collected_ci95", half)
+        self.logger.record("validation/best", self.best)
+        if self.csv_path:
+            new = not os.path.exists(self.csv_path)
+            with open(self.csv_path, "a", newline="") as f:
+                writer = csv.writer(f)
+                if new:
+                    writer.writerow(self.FIELDS)
+                writer.writerow([self.num_timesteps, round(mean, 3), round(half, 3), round(self.best, 3),
+                                 round(seconds, 2)])
+        if self.verbose >= 1:
+            print(f"Validation at {self.num_timesteps} transitions: {mean:.1f} ± {half:.1f} collected by step "
+                  f"{self.config.max_steps} on {len(self.seeds)} validation worlds"
+                  + (" (new best, saved best_model.zip)" if improved and self.save_path else f"; best {self.best:.1f}"))
+        return mean

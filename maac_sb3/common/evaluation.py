@@ -17,6 +17,20 @@ from .ceiling import ceiling
 from .vec_env import ForagingVecEnv
 
 
+# world kwargs that shape training only: a model is tested in 1000-step episodes on the paper's 256 resources,
+# counting resources, whatever episode length, resource count and reward it trained with
+TRAINING_ONLY_KWARGS = ("max_steps", "n_resources", "hold_reward")
+
+
+def test_world_kwargs(train_kwargs: dict | None) -> dict:
+    """The env kwargs of the world a model trained with ``train_kwargs`` is tested (and validated) in: the
+    env id's world (the paper's Table I) with what the robots observe and do kept from training (shared
+    detections, sensing, action mode ...), and the training-only fields (episode length, resource count,
+    reward ``r_*``, ``hold_reward``) left at their defaults."""
+    return {k: v for k, v in (train_kwargs or {}).items()
+            if k not in TRAINING_ONLY_KWARGS and not k.startswith("r_")}
+
+
 @dataclass
 class EpisodeResults:
     """Per-episode metrics, one row per seed: what ``info`` reported when the episode ended."""

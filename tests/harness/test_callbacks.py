@@ -102,3 +102,37 @@ def test_resume_rebuilds_the_recorded_world(tmp_path):
     manifest.write_text(json.dumps({"world": {**world, "grip_strength": 2.0}}))
     with pytest.raises(zoo.HarnessError, match="grip_strength"):
         zoo.recorded_world(str(tmp_path), env, "maac", {"max_steps": 100})
+
+
+def test_validation_callback_keeps_the_best_on_validation_worlds(tmp_path):
+    import csv
+
+    import numpy as np
+
+    from maac_sb3.common.callbacks import ValidationCallback
+    from maac_sb3.common.seeds import TEST_SEEDS, validation_seeds
+    from maac_sb3.common.vec_env import config_for
+    from tests.maac.helpers import SMALL_ENV_ID, SMALL_WORLD, small_model
+
+    model = small_model(n_envs=2)
+    world = config_for(SMALL_ENV_ID, **{**SMALL_WORLD, "max_steps": 60})
+    cb = ValidationCallback(world, eval_freq=50, seeds=validation_seeds(3), save_path=str(tmp_path), verbose=0)
+    model.learn(300, callback=cb)  # 150 vector steps: evaluations at 50, 100 and 150
+    with open(tmp_path / "validation.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["timesteps"]) for r in rows] == [100, 200, 300]
+    collected = [float(r["collected"]) for r in rows]
+    assert [float(r["best"]) for r in rows] == list(np.maximum.accumulate(collected))
+    assert (tmp_path / "best_model.zip").exists()
+    assert not set(cb.seeds) & set(TEST_SEEDS)  # never the test worlds
+    # a resumed run keeps the best of its earlier segments
+    again = ValidationCallback(world, eval_freq=50, seeds=validation_seeds(3), save_path=str(tmp_path), verbose=0)
+    again.init_callback(model)
+    assert again.best == max(collected)
+
+
+def test_the_test_world_drops_what_only_shapes_training():
+    from maac_sb3.common.evaluation import test_world_kwargs
+
+    train = dict(n_resources=48, max_steps=100, r_dis=-0.5, hold_reward="holding", share_detections=True)
+    assert test_world_kwargs(train) == dict(share_detections=True)

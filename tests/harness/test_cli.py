@@ -57,6 +57,22 @@ def test_cli_every_algo_trains_saves_evaluates_and_continues(tmp_path, algo):
         assert "rl_model_replay_buffer_600_steps.pkl" in out
 
 
+def test_cli_maac_validates_in_the_test_world_on_validation_seeds(tmp_path):
+    """--eval-freq for MAAC: the model is validated in 1000-step, 256-resource worlds (the test world), not in
+    the 48-resource, 50-step world it trains in, and the best is kept as best_model.zip."""
+    import csv
+
+    logs = str(tmp_path / "logs")
+    out = run("maac_sb3.train", "--algo", "maac", "--env", ENV, "-f", logs, "--eval-freq", "300", "--eval-episodes",
+              "2", "--seed", "0", "--env-kwargs", "max_steps:50", "n_resources:48", *TINY["maac"]).stdout
+    run_dir = Path(logs) / "maac" / f"{ENV}_1"
+    with open(run_dir / "validation.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["timesteps"]) for r in rows] == [300, 600]
+    assert "collected by step 1000 on 2 validation worlds" in out
+    assert (run_dir / "best_model.zip").exists()
+
+
 def test_cli_compare_mode_uses_the_same_seeds(tmp_path):
     logs = str(tmp_path / "logs")
     for algo in ("ddsa", "cpfa"):
