@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common as C  # noqa: E402
 
 from maac_sb3.common.evaluation import test_world_kwargs  # noqa: E402
+from maac_sb3.common.seeds import VALIDATION_SEEDS  # noqa: E402
 from maac_sb3.evaluate import evaluate as evaluate_model, parse_env_kwargs  # noqa: E402
 
 BUDGET = 500_000
@@ -43,6 +44,13 @@ class Ablation:
     params: tuple[str, ...] = ()
     seed: int = 0  # maac_semi's
     budget: int = BUDGET
+    grid: bool = False  # a training-world grid run: judged on every 100k checkpoint, selected on validation
+
+
+def grid(note: str, *env_kwargs: str, params: tuple[str, ...] = ("steps_per_update:200",), seed: int = 0
+         ) -> Ablation:
+    """A run of the training-world grid: the paper preset in another training world, for GRID_BUDGET transitions."""
+    return Ablation(note, env_kwargs=env_kwargs, params=params, seed=seed, budget=GRID_BUDGET, grid=True)
 
 
 ABLATIONS = {
@@ -56,23 +64,18 @@ ABLATIONS = {
     "seed_1": Ablation("nothing: the paper's run with training seed 1 (how much a seed moves the numbers)", seed=1),
     "buffer_1_5M": Ablation("a replay buffer as large as the run (1.5M transitions; the paper's 1M starts "
                             "overwriting at 1M)", params=("buffer_size:1500000",), budget=1_500_000),
-    # the training-world grid (issue: train as the paper did): 1M transitions each, tested on the 256-resource world
-    # centre: 48 resources (the paper code's small semi-clustered world, our pile split), the paper code's update
-    # rate (4 rounds per 200 transitions), 100-step episodes; each other row changes one of the three
-    "n48_spu200": Ablation("48 training resources and the paper code's update rate (4 rounds per 200 transitions)",
-                           env_kwargs=("n_resources:48",), params=("steps_per_update:200",), budget=GRID_BUDGET),
-    "n256_spu200": Ablation("256 training resources (the test world's), 4 rounds per 200 transitions",
-                            params=("steps_per_update:200",), budget=GRID_BUDGET),
-    "n24_spu200": Ablation("24 training resources, 4 rounds per 200 transitions",
-                           env_kwargs=("n_resources:24",), params=("steps_per_update:200",), budget=GRID_BUDGET),
-    "n96_spu200": Ablation("96 training resources, 4 rounds per 200 transitions",
-                           env_kwargs=("n_resources:96",), params=("steps_per_update:200",), budget=GRID_BUDGET),
-    "n48": Ablation("48 training resources, the reference's update rate (4 rounds per 100 transitions)",
-                    env_kwargs=("n_resources:48",), budget=GRID_BUDGET),
-    "n48_len200_spu200": Ablation("48 training resources, 200-step training episodes (the paper code's 48-resource "
-                                  "run), 4 rounds per 200 transitions",
-                                  env_kwargs=("n_resources:48", "max_steps:200"), params=("steps_per_update:200",),
-                                  budget=GRID_BUDGET),
+    # the training-world grid (train as the paper did): 1M transitions each, tested on the 256-resource world.
+    # Centre: 48 resources (the paper code's small semi-clustered world, in our pile split), the paper code's
+    # update rate (4 rounds per 200 transitions), 100-step episodes; each other row changes one of the three.
+    "n48_spu200": grid("48 training resources and the paper code's update rate (4 rounds per 200 transitions)",
+                       "n_resources:48"),
+    "n256_spu200": grid("256 training resources (the test world's), 4 rounds per 200 transitions"),
+    "n24_spu200": grid("24 training resources, 4 rounds per 200 transitions", "n_resources:24"),
+    "n96_spu200": grid("96 training resources, 4 rounds per 200 transitions", "n_resources:96"),
+    "n48": grid("48 training resources, the reference's update rate (4 rounds per 100 transitions)",
+                "n_resources:48", params=()),
+    "n48_len200_spu200": grid("48 training resources, 200-step training episodes (the paper code's 48-resource run), "
+                              "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }
 
 
@@ -134,6 +137,93 @@ def cell(row: dict, key: str) -> str:
     return _pm(float(row[key]), float(row[f"{key}_ci95"]))
 
 
+GRID_CSV = C.RESULTS / "ablation_grid.csv"
+GRID_STEP = 100_000
+
+
+def grid_checkpoints(run: C.Run) -> dict[int, Path]:
+    """The run's checkpoints at every 100k transitions (to within one vector step), by their 100k mark."""
+    out = {}
+    for steps, path in C.checkpoints(run):
+        mark = round(steps / GRID_STEP) * GRID_STEP
+        if mark and abs(steps - mark) <= 1000:
+            out[mark] = path
+    return out
+
+
+def grid_measure(name: str, mark: int, path: Path, world: dict, episodes: int) -> dict:
+    """One checkpoint of a grid run: collected by step 1000 on the validation worlds (argmax; what selects) and on
+    the test worlds (argmax and sampled; what is reported), and the agent collisions on the test worlds."""
+    row = {"name": name, "transitions": mark}
+    val = evaluate_model("maac", str(path), None, ENV, len(VALIDATION_SEEDS), C.MAX_STEPS, int(VALIDATION_SEEDS[0]),
+                         env_kwargs=world, deterministic=True, progress=False)
+    row["validation"], row["validation_ci95"] = (round(v, 4) for v in C.mean_ci(val.collected_at[:, -1]))
+    for mode, deterministic in MODES:
+        res = evaluate(path, deterministic, episodes, world)
+        for k in ("at_1000", "agent_collisions"):
+            m, h = C.mean_ci(res[k])
+            row[f"{mode}_{k}"], row[f"{mode}_{k}_ci95"] = round(m, 2), round(h, 4)
+    return row
+
+
+def grid_rows(episodes: int) -> list[dict]:
+    """Every grid run's checkpoints, measured now where on disk, else as the committed ablation_grid.csv has them."""
+    import csv
+
+    earlier = {}
+    if GRID_CSV.exists():
+        with open(GRID_CSV, newline="") as f:
+            earlier = {(r["name"], int(r["transitions"])): r for r in csv.DictReader(f)}
+    rows = []
+    for name, a in ABLATIONS.items():
+        if not a.grid:
+            continue
+        run = ablation_run(name)
+        found = grid_checkpoints(run)
+        marks = sorted(set(found) | {m for (n, m) in earlier if n == name})
+        for mark in marks:
+            if mark in found:
+                rows.append(grid_measure(name, mark, found[mark], test_world(run), episodes))
+            else:
+                rows.append({**earlier[(name, mark)], "kept": "1"})
+    return rows
+
+
+def grid_report(episodes: int) -> str:
+    """The training-world grid: each run's test score at every 100k checkpoint, and its best-on-validation and last
+    checkpoints side by side. Writes ablation_grid.{md,csv}."""
+    rows = grid_rows(episodes)
+    by_run: dict[str, list[dict]] = {}
+    for r in rows:
+        by_run.setdefault(r["name"], []).append(r)
+    marks = sorted({int(r["transitions"]) for r in rows})
+    lines = [f"MAAC on {ENV}, trained in the world each row names for {GRID_BUDGET:,} transitions (training seed "
+             "0 unless named), and tested in the paper's world (256 resources, 1000-step episodes). "
+             f"Selection uses the {len(VALIDATION_SEEDS)} validation worlds (seeds {VALIDATION_SEEDS[0]}.."
+             f"{VALIDATION_SEEDS[-1]}); the reported numbers are on the test worlds: " + C.seeds_line(episodes), "",
+             "Collected by step 1000, argmax, at every checkpoint (test worlds):", "",
+             "| run | " + " | ".join(f"{m // 1000}k" for m in marks) + " |", "|---|" + "---:|" * len(marks)]
+    for name, rs in by_run.items():
+        cells = {int(r["transitions"]): f"{float(r['argmax_at_1000']):.1f}" for r in rs}
+        lines.append(f"| {name} | " + " | ".join(cells.get(m, "") for m in marks) + " |")
+    lines += ["", "Best on validation against last (test worlds; 95 % CI over test episodes of one training seed):",
+              "", "| run | what it changes | best on validation at | validation | argmax by 1000 | sampled by 1000 | "
+              "last: argmax by 1000 | last: sampled by 1000 | sampled agent collisions (best) |",
+              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for name, rs in by_run.items():
+        best = max(rs, key=lambda r: float(r["validation"]))
+        last = max(rs, key=lambda r: int(r["transitions"]))
+        lines.append(f"| {name} | {ABLATIONS[name].note} | {int(best['transitions']):,} | "
+                     f"{cell(best, 'validation')} | {cell(best, 'argmax_at_1000')} | {cell(best, 'sampled_at_1000')} | "
+                     f"{cell(last, 'argmax_at_1000')} ({int(last['transitions']) // 1000}k) | "
+                     f"{cell(last, 'sampled_at_1000')} | {cell(best, 'sampled_agent_collisions')} |")
+    if any(r.get("kept") for r in rows):
+        lines += ["", "Rows whose checkpoints are no longer on disk are kept from the committed ablation_grid.csv."]
+    lines += ["", "Train a row: `python benchmarks/paper/ablations.py --train NAME` (the command it runs is printed)."]
+    C.write_csv(GRID_CSV, [{k: v for k, v in r.items() if k != "kept"} for r in rows])
+    return C.write_md(C.RESULTS / "ablation_grid.md", "MAAC training-world grid", lines)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--train", nargs="*", default=[], metavar="NAME", help=f"train these first: {', '.join(ABLATIONS)}")
@@ -149,12 +239,14 @@ def main() -> None:
             subprocess.run(cmd, check=True, cwd=C.ROOT)
     if args.skip_evaluation:
         return
+    print(grid_report(args.episodes))
     models = []  # (name, label, budget, checkpoint, test world): the paper run at every budget an ablation uses, first
-    for budget in sorted({a.budget for a in ABLATIONS.values()}):
+    for budget in sorted({a.budget for a in ABLATIONS.values() if not a.grid}):
         models.append(("maac_semi", "maac_semi (the paper's run, its checkpoint)", budget,
                        at_budget(C.RUNS["maac_semi"], budget), {}))
         models += [(name, f"{name}: {a.note}", budget, at_budget(ablation_run(name), budget),
-                    test_world(ablation_run(name))) for name, a in ABLATIONS.items() if a.budget == budget]
+                    test_world(ablation_run(name))) for name, a in ABLATIONS.items()
+                   if a.budget == budget and not a.grid]
     ddsa = C.evaluate("ddsa", ENV, args.episodes)
     lines = [f"MAAC on {ENV}: the paper's hyperparameters plus one change, each against the paper's run at the same "
              "budget. " + C.seeds_line(args.episodes), "",

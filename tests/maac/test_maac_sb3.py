@@ -142,3 +142,30 @@ def test_maac_rejects_bad_hyperparameters():
         small_model(policy_gradient="mean")
     with pytest.raises(ValueError, match=r"MAAC.reward_scale=0 is not allowed"):
         small_model(reward_scale=0)
+
+
+def test_maac_policy_snapshot_acts_as_the_model(tmp_path):
+    import numpy as np
+    import torch as th
+
+    from maac_sb3.common.evaluation import run_episodes
+    from maac_sb3.maac.snapshot import load_policy_snapshot, save_policy_snapshot
+    from tests.maac.helpers import SMALL_ENV_ID, SMALL_WORLD, small_model
+    from maac_sb3.common.vec_env import config_for
+
+    model = small_model(n_envs=2)
+    model.learn(400)  # the running statistics have moved off (0, 1)
+    path = save_policy_snapshot(model, str(tmp_path / "snap.pt"), timesteps=model.num_timesteps)
+    snap = load_policy_snapshot(path)
+    assert snap.meta["timesteps"] == model.num_timesteps
+    assert (tmp_path / "snap.pt").stat().st_size < 200_000  # the actors only
+    world = config_for(SMALL_ENV_ID, **SMALL_WORLD)
+    seeds = np.arange(20_000, 20_004)
+    a = run_episodes(model, seeds, config=world, deterministic=True)
+    b = run_episodes(snap, seeds, config=world, deterministic=True)
+    assert np.array_equal(a.collected_at, b.collected_at) and np.array_equal(a.agent_collisions, b.agent_collisions)
+    obs = model.get_env().reset()
+    th.manual_seed(5)
+    sampled_model = model.predict(obs, deterministic=False)[0]
+    th.manual_seed(5)
+    assert np.array_equal(snap.predict(obs, deterministic=False)[0], sampled_model)
