@@ -98,6 +98,36 @@ def prepare_argv(argv: list[str]) -> tuple[list[str], str | None, str | None]:
     return argv, extra, resume
 
 
+class GracefulStop:
+    """SIGINT and SIGTERM stop a training run the way Ctrl-C stops the zoo's: the model is saved, and so is a
+    checkpoint with its replay buffer at the step reached (``--resume`` continues from there), then the process
+    exits with 128 + the signal's number (130, 143), not 0 as a finished run does.
+
+    SIGINT gets Python's handler back even where the run was started with it ignored (a background job of a
+    shell without job control, ``nohup ... &``), so ``kill -INT`` works on it too. A second signal while the
+    run is saving is ignored: the save finishes."""
+
+    signum: int | None = None
+
+    @classmethod
+    def install(cls) -> None:
+        import signal
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, cls._handler)
+
+    @classmethod
+    def _handler(cls, signum, _frame) -> None:
+        if cls.signum is not None:
+            return  # already stopping: let the save finish
+        cls.signum = signum
+        raise KeyboardInterrupt
+
+    @classmethod
+    def exit_code(cls) -> int:
+        return 0 if cls.signum is None else 128 + cls.signum
+
+
 def main(argv: list[str] | None = None) -> None:
     import rl_zoo3.train as zoo_train
 
@@ -115,10 +145,16 @@ def main(argv: list[str] | None = None) -> None:
     ForagingExperimentManager.resume_dir = resume
     zoo_train.ExperimentManager = ForagingExperimentManager  # train() looks the name up at call time
     sys.argv = ["python -m maac_sb3.train", *argv]
+    GracefulStop.install()
+    ForagingExperimentManager.stop = GracefulStop
     try:
         zoo_train.train()
     except user_errors() as err:
         raise SystemExit(f"maac_sb3.train: error: {err}") from None
+    if GracefulStop.signum is not None:
+        print(f"Stopped by signal {GracefulStop.signum} at the step reached; the model and a checkpoint are saved "
+              "(continue with --resume RUN_DIR)", file=sys.stderr)
+        sys.exit(GracefulStop.exit_code())
 
 
 if __name__ == "__main__":

@@ -356,7 +356,13 @@ class ForagingExperimentManager(ExperimentManager):
         return super()._create_sampler(sampler_method)
 
     # --- the run's manifest ------------------------------------------------------------------------------
+    stop = None  # maac_sb3.train.GracefulStop: set when the CLI handles SIGINT/SIGTERM
+
     def save_trained_model(self, model) -> None:
+        if self.stop is not None and self.stop.signum is not None:  # stopped by a signal: a resumable checkpoint
+            for cb in self.callbacks:
+                if isinstance(cb, AtomicCheckpointCallback):
+                    cb.save_now()
         super().save_trained_model(model)
         write_manifest(self.save_path, self.algo, self.env_id, self.seed, self.n_timesteps, model,
                        getattr(self, "_started", None))

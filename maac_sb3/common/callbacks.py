@@ -13,6 +13,7 @@ used by PPO, where each agent is its own VecEnv slot and every slot carries its 
 
 from __future__ import annotations
 
+import glob
 import os
 
 import numpy as np
@@ -82,7 +83,6 @@ class AtomicCheckpointCallback(CheckpointCallback):
 
     def _init_callback(self) -> None:
         super()._init_callback()
-        import glob
         import re
 
         # buffers left by an earlier segment of a resumed run count towards keep_buffers too
@@ -96,6 +96,13 @@ class AtomicCheckpointCallback(CheckpointCallback):
     def _on_step(self) -> bool:
         if self.n_calls % self.save_freq != 0:
             return True
+        self.save_now()
+        return True
+
+    def save_now(self) -> str:
+        """Write a checkpoint (and its replay buffer) at the model's current step; returns the model's path."""
+        for stale in glob.glob(os.path.join(self.save_path, "*.part")):  # a write a stop interrupted
+            os.remove(stale)
         buffer = getattr(self.model, "replay_buffer", None)
         if self.save_replay_buffer and buffer is not None:
             path = self._checkpoint_path("replay_buffer_", extension="pkl")
@@ -120,7 +127,7 @@ class AtomicCheckpointCallback(CheckpointCallback):
             self.on_save(self.model)
         if self.verbose >= 1:
             print(f"Saving model checkpoint to {path}")
-        return True
+        return path
 
 
 class ValidationCallback(BaseCallback):
