@@ -71,6 +71,16 @@ def fill_buffer(model, n_transitions: int, seed: int = 0) -> None:
     buf.pos, buf.full = rows % buf.buffer_size, rows == buf.buffer_size
 
 
+def bf16_hardware() -> str:
+    """Which bf16 matrix instructions the CPU has (without them torch emulates bf16 matmuls, slower than float32)."""
+    try:
+        flags = next(line for line in open("/proc/cpuinfo") if line.startswith("flags")).split()
+    except (OSError, StopIteration):
+        return "unknown"
+    found = [f for f in ("amx_bf16", "avx512_bf16") if f in flags]
+    return ", ".join(found) if found else "none (no amx_bf16 or avx512_bf16: bf16 matmuls are emulated)"
+
+
 def median_ms(fn, rounds: int, warmup: int = 3) -> tuple[float, float]:
     for _ in range(warmup):
         fn()
@@ -164,11 +174,18 @@ def main() -> None:
     if args.quick:
         args.rounds, args.buffer_size, args.train_transitions = 10, 100_000, 4_000
     th.set_num_threads(args.threads)
+    import os
+
+    load_before = tuple(round(x, 2) for x in os.getloadavg())
     from tests.maac.loop_reference import LoopMAAC
 
     peak = matmul_peak_gflops()
     model = make_model(args.buffer_size)
     fill_buffer(model, args.buffer_size)
+    from maac_sb3.common.perf import flush_denormals, keep_freed_memory
+
+    keep_freed_memory()  # as MAAC.train does before its first round
+    flush_denormals()
     flops = count_flops(model)
     loop = LoopMAAC(model.n_agents, model.obs_dim, model.n_actions)
     rows = []
@@ -220,7 +237,8 @@ def main() -> None:
         f"`{command}` on {cpu_name()}, {args.threads} torch threads, torch {th.__version__}, no GPU; "
         f"buffer of {args.buffer_size:,} transitions; batch 1024, 6 agents, obs 50, 5 actions, hidden 128, 4 heads.",
         f"One round = {flops / 1e9:.2f} GFLOP (torch.utils.flop_counter); float32 matmul peak measured in the same "
-        f"run: {peak:.0f} GFLOP/s. Median of {args.rounds} rounds.",
+        f"run: {peak:.0f} GFLOP/s. Median of {args.rounds} rounds. bf16 hardware: {bf16_hardware()}. Load average "
+        f"before the run: {load_before}.",
         "",
         "| row | median ms | min ms | GFLOP/s | of peak | note |",
         "|---|---:|---:|---:|---:|---|",
