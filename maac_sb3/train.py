@@ -50,6 +50,9 @@ def _resume_identity(argv: list[str]) -> list[str]:
     resume = _value(argv, "--resume")
     if resume is None:
         return argv
+    if not os.path.isdir(resume):
+        raise HarnessError(f"--resume {resume}: no such run folder (give the run's folder, "
+                           "<log-folder>/<algo>/<env>_<n>)")
     folder = os.path.normpath(resume)
     algo, env = os.path.basename(os.path.dirname(folder)), os.path.basename(folder).rsplit("_", 1)[0]
     for flag, value in (("--algo", algo), ("--env", env)):

@@ -234,3 +234,6 @@ def test_cli_user_errors_are_one_line_not_a_traceback(tmp_path):
         assert "Traceback" not in proc.stderr, (module, args, proc.stderr[-2000:])
         assert f"{module}: error:" in proc.stderr, (module, args, proc.stderr[-2000:])
     assert "--load-last-checkpoint" in proc.stderr
+    proc = run("maac_sb3.train", "--resume", f"{logs}/maac/{ENV}_9", check=False, timeout=120)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert f"--resume {logs}/maac/{ENV}_9: no such run folder" in proc.stderr, proc.stderr[-2000:]
