@@ -16,8 +16,8 @@ from numba.extending import intrinsic
 P_DT, P_DAMP, P_INV_MASS, P_ACCEL, P_VMAX, P_CF, P_MARGIN = 0, 1, 2, 3, 4, 5, 6
 P_R_AGENT, P_R_BLOCK, P_WALL, P_DEPOSIT, P_PICKUP, P_SENSE = 7, 8, 9, 10, 11, 12
 P_R_COLL, P_R_DIS, P_R_HOLD, P_R_DEP, P_HOLD_MODE, P_SHARE = 13, 14, 15, 16, 17, 18
-P_MAX_STEPS, P_INTERVAL = 19, 20
-N_PARAMS = 21
+P_MAX_STEPS, P_INTERVAL, P_SITE = 19, 20, 21
+N_PARAMS = 22
 
 SENTINEL = np.float32(1.0e4)  # ground position of a resource that is carried or collected
 _HALF_SENTINEL = np.float32(0.5e4)
@@ -198,8 +198,8 @@ def _insert_nearest(tk_d, tk_i, count, cap, d, idx):
 
 
 @njit(inline="always", fastmath=True)
-def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, obs, tk_d, tk_i, d2, cand, ncand,
-                   dsh, dag):
+def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, obs, tk_d, tk_i, d2, cand,
+                   ncand, dsh, dag):
     """Write obs (N, D) of one world from the candidate lists (resources carried since d2 was computed
     carry the sentinel and are skipped)."""
     N = pos.shape[1]
@@ -209,6 +209,8 @@ def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, obs,
     o_agents = 5
     o_res = o_agents + 3 * (N - 1)
     o_blk = o_res + 3 * n_obs_res
+    o_site = o_blk + 3 * n_obs_blk
+    use_site = p[P_SITE] > _HALF
     for i in range(N):
         for j in range(i, N):
             dx = pos[w, j, 0] - pos[w, i, 0]
@@ -272,9 +274,15 @@ def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, obs,
             obs[w, i, base] = blocks[w, b, 0] - px
             obs[w, i, base + 1] = blocks[w, b, 1] - py
             obs[w, i, base + 2] = _ONE
+        # the last pick-up site (zeros before the first)
+        if use_site and site[w, i, 2] > _HALF:
+            obs[w, i, o_site] = site[w, i, 0] - px
+            obs[w, i, o_site + 1] = site[w, i, 1] - py
+            obs[w, i, o_site + 2] = _ONE
+            obs[w, i, o_site + 3] = site[w, i, 3]
 
 
-def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, obs, dmin):
+def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, obs, dmin):
     B = pos.shape[0]
     N = pos.shape[1]
     M = res.shape[2]
@@ -295,16 +303,17 @@ def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, obs, dm
             for i in range(N):
                 dmin[w, i] = best[i]
             _candidates(d2, s2, share, cand, ncand, dsh)
-            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, obs, tk_d, tk_i, d2, cand, ncand,
-                           dsh, dag)
+            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, obs, tk_d, tk_i, d2, cand,
+                           ncand, dsh, dag)
 
 
 def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
-                pos, vel, held, res, res_status, blocks, contact_aa, contact_ab, counters, collected_at,
+                pos, vel, held, res, res_status, blocks, site, contact_aa, contact_ab, counters, collected_at,
                 obs, rewards, done_flags, step_events):
     """One step of every world, in place.
 
-    counters (B, 5) int32: step, collected, pickups, agent_collisions, block_collisions.
+    site (B, N, 4) float32: each agent's last pick-up site x, y, known (0/1) and the other ground resources
+    it sensed there. counters (B, 5) int32: step, collected, pickups, agent_collisions, block_collisions.
     done_flags (B, 2) bool: terminated, truncated. step_events (B, 2) int32: pick-ups, deposits this step.
     """
     B = pos.shape[0]
@@ -330,6 +339,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
     share = p[P_SHARE] > _HALF
     cand_r = max(p[P_SENSE], p[P_PICKUP] + vmax * dt + np.float32(1e-4))
     cand_r2 = cand_r * cand_r
+    sense2 = p[P_SENSE] * p[P_SENSE]
     n_chunks = (B + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
         force = np.empty((N, 2), np.float32)
@@ -455,6 +465,16 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                     ex = qx - t * sx
                     ey = qy - t * sy
                     if ex * ex + ey * ey < pick2:
+                        # the site: where the resource lay, and how many others this agent senses on the ground
+                        rich = 0
+                        for q2 in range(ncand[i]):
+                            m2 = cand[i, q2]
+                            if m2 != m and res[w, 0, m2] < _HALF_SENTINEL and d2[i, m2] < sense2:
+                                rich += 1
+                        site[w, i, 0] = res[w, 0, m]
+                        site[w, i, 1] = res[w, 1, m]
+                        site[w, i, 2] = _ONE
+                        site[w, i, 3] = np.float32(rich)
                         held[w, i] = m
                         res_status[w, m] = 1
                         res[w, 0, m] = SENTINEL
@@ -492,8 +512,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                             n_ab += 1
                     contact_ab[w, i, b] = touching
             # ---- observation on the new state; reward (eq. 5 and 6) ----
-            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, obs, tk_d, tk_i, d2, cand,
-                           ncand, dsh, dag)
+            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, obs, tk_d, tk_i, d2,
+                           cand, ncand, dsh, dag)
             n_holding = 0
             for i in range(N):
                 if held[w, i] >= 0:

@@ -65,6 +65,7 @@ class ForagingConfig:
     n_observed_resources: int = 7  # paper: "max is 7"
     n_observed_blocks: int = 3  # nearest blocks within sensing (zeros where none)
     share_detections: bool = False  # paper: agents pass each other what they detect
+    site_memory: bool = False  # beyond the paper: each agent observes where it last picked up, and how rich it was
     # --- reward (paper eq. 5 and 6) -------------------------------------------------------------------
     r_coll: float = -3.0
     r_dis: float = -0.1  # per m: the paper's -0.5 per MPE unit of distance (1 unit = 5 m), as its code computes it

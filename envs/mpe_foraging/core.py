@@ -57,6 +57,7 @@ class WorldState:
     res_xy: np.ndarray  # (B, 2, M) float32: x row and y row (the kernels' distance pass vectorises over M)
     res_status: np.ndarray  # (B, M) int8
     blocks: np.ndarray  # (B, K, 2) float32
+    site: np.ndarray  # (B, N, 4) float32: last pick-up site x, y, known, other resources sensed there
     contact_aa: np.ndarray  # (B, N, N) bool, upper triangle used
     contact_ab: np.ndarray  # (B, N, K) bool
     counters: np.ndarray  # (B, 5) int32
@@ -72,6 +73,7 @@ class WorldState:
             res_xy=np.full((B, 2, M), K.SENTINEL, np.float32),
             res_status=np.zeros((B, M), np.int8),
             blocks=np.zeros((B, Kb, 2), np.float32),
+            site=np.zeros((B, N, 4), np.float32),
             contact_aa=np.zeros((B, N, N), np.bool_),
             contact_ab=np.zeros((B, N, Kb), np.bool_),
             counters=np.zeros((B, len(COUNTERS)), np.int32),
@@ -131,6 +133,7 @@ def kernel_params(config: ForagingConfig) -> np.ndarray:
     p[K.P_SHARE] = 1.0 if config.share_detections else 0.0
     p[K.P_MAX_STEPS] = config.max_steps
     p[K.P_INTERVAL] = config.metrics_interval
+    p[K.P_SITE] = 1.0 if config.site_memory else 0.0
     return p
 
 
@@ -147,6 +150,7 @@ def reset_worlds(config: ForagingConfig, state: WorldState, layout_seeds, idx=No
     state.res_pos[idx] = res
     state.res_status[idx] = 0
     state.blocks[idx] = blocks
+    state.site[idx] = 0.0
     state.contact_aa[idx] = False
     state.contact_ab[idx] = False
     state.counters[idx] = 0
@@ -191,7 +195,7 @@ class ForagingWorld:
         """Recompute the observation of every world from the current state into the obs buffer."""
         s = self.state
         self._observe_kernel(self.params, self.layout.n_resources, self.layout.n_blocks, s.pos, s.vel, s.held,
-                             s.res_xy, s.blocks, self.obs, self._dmin)
+                             s.res_xy, s.blocks, s.site, self.obs, self._dmin)
         return self.obs
 
     def check_actions(self, actions) -> np.ndarray:
@@ -228,7 +232,7 @@ class ForagingWorld:
         act_d = self._no_discrete if self.velocity_actions else act
         act_v = act if self.velocity_actions else self._no_velocity
         self._step_kernel(self.params, self.layout.n_resources, self.layout.n_blocks, self.velocity_actions,
-                          act_d, act_v, s.pos, s.vel, s.held, s.res_xy, s.res_status, s.blocks, s.contact_aa,
+                          act_d, act_v, s.pos, s.vel, s.held, s.res_xy, s.res_status, s.blocks, s.site, s.contact_aa,
                           s.contact_ab, s.counters, s.collected_at, self.obs, self.rewards, self._done,
                           self._events)
         return StepResult(self.obs, self.rewards, self._done[:, 0], self._done[:, 1], self._events[:, 0],

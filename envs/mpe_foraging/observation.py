@@ -9,7 +9,10 @@ Agent i observes, in this order (metres, m/s, flags in {0, 1}):
 * ``resources`` (n_observed_resources x 3): the nearest sensed resources on the ground as (dx, dy, present),
   nearest first, zero-padded;
 * ``blocks`` (n_observed_blocks x 3): the nearest blocks whose edge lies within sensing, as (dx, dy, present)
-  of their centre, nearest first, zero-padded (all zeros in worlds without blocks).
+  of their centre, nearest first, zero-padded (all zeros in worlds without blocks);
+* ``site`` (4, only with ``site_memory``): its last pick-up site as (dx, dy, known, richness): the offset to
+  where it last picked up a resource, 1 once it has picked one up, and how many other resources on the ground
+  it sensed at that moment (CPFA's site fidelity, to be learned); all zeros before its first pick-up.
 """
 
 from __future__ import annotations
@@ -23,15 +26,19 @@ from .config import ForagingConfig
 ENTRY = 3  # (dx, dy, flag) for every listed entity
 
 
+SITE_ENTRIES = 4  # dx, dy, known, richness
+
+
 @dataclass(frozen=True)
 class ObservationLayout:
     n_agents: int
     n_resources: int
     n_blocks: int
+    site_memory: bool = False
 
     @classmethod
     def from_config(cls, config: ForagingConfig) -> "ObservationLayout":
-        return cls(config.n_agents, config.n_observed_resources, config.n_observed_blocks)
+        return cls(config.n_agents, config.n_observed_resources, config.n_observed_blocks, config.site_memory)
 
     # offsets ------------------------------------------------------------------------------------------
     @property
@@ -61,8 +68,13 @@ class ObservationLayout:
         return slice(start, start + ENTRY * self.n_blocks)
 
     @property
+    def site(self) -> slice:
+        start = self.blocks.stop
+        return slice(start, start + (SITE_ENTRIES if self.site_memory else 0))
+
+    @property
     def dim(self) -> int:
-        return self.blocks.stop
+        return self.site.stop
 
     # views --------------------------------------------------------------------------------------------
     def other_agents(self, obs: np.ndarray) -> np.ndarray:
@@ -84,4 +96,6 @@ class ObservationLayout:
             flag = "holding" if prefix == "agent" else "present"
             for k in range(n):
                 out += [f"{prefix}{k}_dx", f"{prefix}{k}_dy", f"{prefix}{k}_{flag}"]
+        if self.site_memory:
+            out += ["site_dx", "site_dy", "site_known", "site_richness"]
         return out

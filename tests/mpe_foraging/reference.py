@@ -45,8 +45,9 @@ def move_past_blocks(x, d, v, blocks, reach, skin=1e-5):
     return x, v
 
 
-def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks):
-    """(N, D) observation and (N,) distance to the nearest ground resource (nan when none) of one world."""
+def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks, site=None):
+    """(N, D) observation and (N,) distance to the nearest ground resource (nan when none) of one world;
+    ``site`` (N, 4): the agents' last pick-up sites (x, y, known, richness), observed with site_memory."""
     N = cfg.n_agents
     rows = []
     ground = res_pos[:, 0] < SENTINEL / 2
@@ -81,7 +82,11 @@ def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks):
             bidx = bidx[np.lexsort((bidx, db[bidx]))][: cfg.n_observed_blocks]
             blk[: bidx.size, :2] = relb[bidx]
             blk[: bidx.size, 2] = 1.0
-        rows.append(np.concatenate([own, agents, resources.ravel(), blk.ravel()]))
+        mem = []
+        if cfg.site_memory:
+            known = site is not None and site[i, 2] > 0.5
+            mem = [site[i, 0] - pos[i, 0], site[i, 1] - pos[i, 1], 1.0, site[i, 3]] if known else [0.0] * 4
+        rows.append(np.concatenate([own, agents, resources.ravel(), blk.ravel(), mem]))
     return np.array(rows), nearest
 
 
@@ -157,6 +162,10 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
             hits = np.flatnonzero(close)
             if hits.size:
                 m = hits[0]
+                # the site: where it lay, and the other ground resources this agent senses from its new position
+                d_other = np.linalg.norm(res - pos[i], axis=1)
+                on_ground = (res[:, 0] < SENTINEL / 2) & (np.arange(M) != m)
+                s.site[b, i] = [res[m, 0], res[m, 1], 1.0, np.sum(on_ground & (d_other < cfg.sensing_radius_m))]
                 s.held[b, i] = m
                 s.res_status[b, m] = 1
                 res[m] = SENTINEL
@@ -176,7 +185,7 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
                 overl[i] += touching
                 n_ab += touching and not s.contact_ab[b, i, q]
                 s.contact_ab[b, i, q] = touching
-        obs, nearest = observe(cfg, pos, vel, s.held[b], res, blocks)
+        obs, nearest = observe(cfg, pos, vel, s.held[b], res, blocks, s.site[b].astype(np.float64))
         holding = s.held[b] >= 0
         H = holding.sum() if cfg.hold_reward == "holding" else n_pick
         dist = np.where(holding, np.linalg.norm(pos, axis=1), np.nan_to_num(nearest, nan=0.0))
@@ -206,5 +215,6 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
 
 def reference_observe(cfg: ForagingConfig, state: WorldState) -> np.ndarray:
     return np.array([observe(cfg, state.pos[b].astype(np.float64), state.vel[b].astype(np.float64), state.held[b],
-                             state.res_pos[b].astype(np.float64), state.blocks[b].astype(np.float64))[0]
+                             state.res_pos[b].astype(np.float64), state.blocks[b].astype(np.float64),
+                             state.site[b].astype(np.float64))[0]
                      for b in range(state.n_worlds)])

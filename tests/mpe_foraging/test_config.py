@@ -38,6 +38,7 @@ BAD = {
     "n_observed_resources": 0,
     "n_observed_blocks": -1,
     "share_detections": "yes",
+    "site_memory": 1,
     "r_coll": float("nan"),
     "r_dis": float("inf"),
     "r_hold": "5",

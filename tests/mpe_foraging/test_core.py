@@ -114,6 +114,27 @@ def test_no_deposit_and_pickup_in_one_step():
     assert res.deposits[0] == 1 and res.pickups[0] == 0 and w.state.held[0, 0] == -1
 
 
+def test_site_memory_observes_the_last_pickup_site_and_its_richness():
+    # agent 0 picks up the resource at (2.05, 0) with two more on the ground within sensing (0.85 m) and one
+    # beyond; agent 1 has picked nothing up: its site entries stay zero
+    w = scene([[2.0, 0.0], [-3.0, -3.0]], resources=[[2.05, 0.0], [2.5, 0.3], [2.0, -0.6], [3.5, 0.0]],
+              contact_force=0.0, site_memory=True)
+    L = w.layout
+    assert L.dim == L.blocks.stop + 4 and L.names()[-4:] == ["site_dx", "site_dy", "site_known", "site_richness"]
+    assert np.all(w.obs[0, :, L.site] == 0)
+    res = run(w, NOOP)
+    assert res.pickups[0] == 1
+    dx, dy, known, rich = w.obs[0, 0, L.site]
+    np.testing.assert_allclose([dx, dy], np.array([2.05, 0.0]) - w.state.pos[0, 0], atol=1e-6)
+    assert known == 1.0 and rich == 2.0
+    assert np.all(w.obs[0, 1, L.site] == 0)
+    run(w, PX, 5)  # the site stays where it was while the agent moves on
+    np.testing.assert_allclose(w.obs[0, 0, L.site][:2], np.array([2.05, 0.0]) - w.state.pos[0, 0], atol=1e-5)
+    w.reset([1])
+    assert np.all(w.obs[0, :, L.site] == 0)  # a new episode forgets it
+    assert make_config().site_memory is False  # off by default: the paper's observation
+
+
 # -------------------------------------------------------------------------------------------- reward
 def test_reward_hand_computed_empty_and_holding():
     # agent 0 empty, nearest resource 0.5 m away; agent 1 holding at 3 m from the nest; no contacts
@@ -263,6 +284,7 @@ def _compare(cfg, worlds=16, steps=120, seed=0):
             np.testing.assert_array_equal(w.state.collected_at, s_ref.collected_at)
             np.testing.assert_array_equal(w.state.contact_aa, s_ref.contact_aa)
             np.testing.assert_array_equal(w.state.contact_ab, s_ref.contact_ab)
+            np.testing.assert_allclose(w.state.site, s_ref.site, atol=2e-5)
             np.testing.assert_allclose(w.state.pos, s_ref.pos, atol=2e-5)
             np.testing.assert_allclose(w.state.vel, s_ref.vel, atol=2e-4)
             np.testing.assert_allclose(_canonical(cfg, res.obs), _canonical(cfg, ref[1]), atol=5e-5)
@@ -284,7 +306,8 @@ def test_kernel_matches_reference_semi_clustered():
 def test_kernel_matches_reference_dense_with_blocks_and_sharing():
     # a small crowded world: many pick-ups, deposits, contacts and sensed blocks
     cfg = make_config(layout="clustered", n_resources=64, n_blocks=6, arena_half_size_m=2.4, nest_radius_m=0.3,
-                      block_region_half_m=1.6, share_detections=True, max_steps=40, metrics_interval=10)
+                      block_region_half_m=1.6, share_detections=True, site_memory=True, max_steps=40,
+                      metrics_interval=10)
     picks, deps = _compare(cfg, worlds=8, steps=80)
     assert picks > 10 and deps > 0
 
