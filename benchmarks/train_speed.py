@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 RESULTS = ROOT / "benchmarks" / "results"
 PAPER_TRANSITIONS = 3_500_000
-REFERENCE_ROUND_S = 0.190  # the unmodified reference AttentionSAC, 2 cores (shared/reference: maac.md §3)
+REFERENCE_ROUND_S = 0.190  # the unmodified reference AttentionSAC, 2 cores (docs/reference.md §1.7)
 
 
 def cpu_name() -> str:

@@ -1,6 +1,6 @@
 """Our algorithms inside RL Zoo: registration, the env factory, samplers and the experiment manager.
 
-rl_zoo3 is reused, not rewritten (shared/reference/sb3_integration.md §2): ``register()`` adds ``maac``, ``cpfa``,
+rl_zoo3 is reused, not rewritten (docs/reference.md §4.1): ``register()`` adds ``maac``, ``cpfa``,
 ``ddsa`` (and keeps the zoo's ``ppo``) to ``rl_zoo3.utils.ALGOS``, ``sample_maac_params`` to the zoo's samplers,
 and ``ForagingExperimentManager`` replaces the zoo's ExperimentManager where our worlds need something else:
 
@@ -10,7 +10,7 @@ and ``ForagingExperimentManager`` replaces the zoo's ExperimentManager where our
 * callbacks: ``ForagingMetricsCallback`` for every algorithm; checkpoints keep the replay buffer;
 * hyperparameters: an unknown YAML key names the algorithm's valid arguments; ``--env-kwargs`` is merged into
   the YAML's ``env_kwargs`` instead of replacing it; ``--storage``/``--study-name`` go to CPFA's GA;
-* samplers: ``--sampler nsgaii | cmaes | gp`` beside the zoo's random/tpe/auto (pitfall P4);
+* samplers: ``--sampler nsgaii | cmaes | gp`` beside the zoo's random/tpe/auto (docs/reference.md §4.2, P4);
 * ``--resume RUN_DIR``: continue a killed run from its last checkpoint and replay buffer, to its budget.
 """
 
@@ -99,7 +99,7 @@ MODEL_CLASSES = {"maac": MAAC, "cpfa": CPFA, "ddsa": DDSA, "ppo": PPO}
 
 # --- PPO's parameter-sharing view ----------------------------------------------------------------------
 class MarkTimeLimits(VecEnvWrapper):
-    """SuperSuit's SB3 wrapper never sets ``TimeLimit.truncated`` (pitfall P7): mark every agent slot whose
+    """SuperSuit's SB3 wrapper never sets ``TimeLimit.truncated`` (docs/reference.md §4.2, P7): mark every agent slot whose
     world hit ``max_steps`` with resources left, so PPO bootstraps there instead of treating it as an end."""
 
     def __init__(self, venv: VecEnv, max_steps: int, n_resources: int):

@@ -101,7 +101,7 @@ def _move_past_blocks(x0, y0, dx, dy, vx, vy, blocks, w, reach):
 @intrinsic
 def _fmin(typingctx, a, b):
     """min of two float32 as llvm.minnum with fast-math flags: unlike min() or a compare-select, LLVM
-    vectorises a reduction written with it (env_speed.md §4: 15x on the distance pass)."""
+    vectorises a reduction written with it (docs/reference.md §5: 15x on the distance pass)."""
     sig = types.float32(types.float32, types.float32)
 
     def codegen(context, builder, signature, args):

@@ -248,7 +248,7 @@ def step(config: ForagingConfig, state: WorldState, actions) -> tuple[WorldState
 
 
 def world_info(state: WorldState, b: int, agent_rewards: np.ndarray, interval: int) -> dict:
-    """The info dict of world ``b``: per-agent rewards and the foraging metrics (DESIGN.md §3.7)."""
+    """The info dict of world ``b``: per-agent rewards and the foraging metrics (docs/environment.md, Metrics)."""
     c = state.counters[b]
     reached = state.collected_at[b]
     return {

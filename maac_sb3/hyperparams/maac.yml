@@ -1,6 +1,6 @@
 # MAAC hyperparameters for python -m maac_sb3.train --algo maac, keyed by env id (RL Zoo format).
 #
-# The paper's schedule with the reference implementation's defaults (shared/reference/maac.md §1.4-1.5):
+# The paper's schedule with the reference implementation's defaults (docs/reference.md §1.4-1.5):
 # 35,000 training episodes x 100 steps (3.5M transitions; 30,000 episodes for the blocks world), 12 envs,
 # 4 update rounds each time the transition count crosses a multiple of 100, batch 1024, lr 1e-3, tau 1e-3,
 # gamma 0.99, reward_scale 100. About 2.2 hours on 2 CPU cores (benchmarks/results/maac_update.md).

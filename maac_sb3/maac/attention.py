@@ -1,7 +1,7 @@
 """The critic's attention core on CPU in one fused pass: logits, softmax over the other agents, weighted values.
 
 The reference computes, for every agent i, head k and batch row b, ``softmax_j (q_i . k_j / sqrt(d))`` over the
-other agents j != i and the weighted sum of their values (shared/reference/maac.md §1.1, step 3). With 6 agents
+other agents j != i and the weighted sum of their values (docs/reference.md §1.1). With 6 agents
 and 32 units per head that is 4096 products of a 6x32 and a 32x6 matrix: torch runs them as tiny batched
 matmuls on permuted copies of the keys, queries and values, and its backward pass copies them again. These
 numba kernels read the agent-major projections ``(N, B, H)`` as they come out of the linear maps, keep each

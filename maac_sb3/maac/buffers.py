@@ -1,7 +1,7 @@
 """MAAC's replay buffer: SB3's ``ReplayBuffer`` plus the per-agent rewards of ``info["agent_rewards"]``.
 
 The reference standardises each agent's rewards with the mean and standard deviation of that agent's whole
-filled buffer on every sample (shared/reference/maac.md §1.6). Recomputing them costs O(capacity) per sample
+filled buffer on every sample (docs/reference.md §1.6). Recomputing them costs O(capacity) per sample
 (15 ms at 1M entries); this buffer keeps float64 running sums of r and r^2 per agent, updated as rows are
 written and overwritten, so the same statistics cost O(n_agents) per sample.
 """

@@ -1,6 +1,6 @@
 """MAAC (Iqbal & Sha, ICML 2019) as a Stable-Baselines3 off-policy algorithm.
 
-Defaults and semantics are those of the reference implementation (shared/reference/maac.md §1); each place
+Defaults and semantics are those of the reference implementation (docs/reference.md §1); each place
 where the reference does something unusual is a named option whose default keeps the reference's behaviour.
 docs/maac.md maps every equation to the line that computes it.
 """
@@ -354,7 +354,7 @@ class MAAC(OffPolicyAlgorithm):
                 th._foreach_lerp_(list(target_net.parameters()), list(net.parameters()), self.tau)
 
     def update_round(self, data: MAACReplayBufferSamples) -> dict[str, float]:
-        """One reference round on one sample: critic update, policy update, target update (maac.md §1.3)."""
+        """One reference round on one sample: critic update, policy update, target update (docs/reference.md §1.3)."""
         batch = self.prepare_batch(data)
         stats = self.critic_update(batch)
         stats.update(self.policy_update(batch))

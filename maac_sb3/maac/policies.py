@@ -1,6 +1,6 @@
 """MAAC's networks: per-agent categorical actors and the multi-head attention critic, batched over agents.
 
-Every per-agent network of the reference implementation (shared/reference/maac.md §1.1-1.2) is kept as a
+Every per-agent network of the reference implementation (docs/reference.md §1.1-1.2) is kept as a
 separate set of weights, but the weights of all agents are stacked on a leading agent axis and applied with one
 batched matmul (``torch.bmm``), so there is no Python loop over agents or attention heads anywhere. Tensors
 inside the networks are agent-major: ``(n_agents, batch, features)``.
@@ -160,7 +160,7 @@ class CriticOutput(NamedTuple):
 
 
 class AttentionCritic(nn.Module):
-    """The reference ``AttentionCritic`` (maac.md §1.1), batched over agents and heads.
+    """The reference ``AttentionCritic`` (docs/reference.md §1.1), batched over agents and heads.
 
     Per agent: an observation+action encoder ``e_j = lrelu(Linear(BN([o_j, onehot(a_j)])))``, an
     observation-only encoder ``s_i = lrelu(Linear(BN(o_i)))`` and a Q head ``Linear(H + h d, H) -> lrelu ->

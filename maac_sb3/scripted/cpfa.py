@@ -1,6 +1,6 @@
 """CPFA: the Central Place Foraging Algorithm (Hecker & Moses 2015), adapted to our world.
 
-Four states per robot (shared/reference/cpfa_ddsa.md §2.3), one decision per env step:
+Four states per robot (docs/reference.md §3.1), one decision per env step:
 
 * DEPARTING: drive to the target. Uninformed (a random point on the forage-range boundary): each step start
   searching with probability p_s; on reaching the point draw a new one. Informed (a remembered site or a
@@ -85,7 +85,7 @@ class CPFAParams:
         return cls(p_s, p_r, math.radians(omega_deg), lambda_id, lambda_sf, lambda_lp, lambda_pd)
 
 
-#: GA bounds of CPFA-ARGoS's evolver (reference §2.1): (low, high, unit)
+#: GA bounds of CPFA-ARGoS's evolver (docs/baselines.md, the genetic search): (low, high, unit)
 BOUNDS = {
     "p_s": (0.0, 1.0, "probability per decision"),
     "p_r": (0.0, 1.0, "probability per decision"),
@@ -96,7 +96,7 @@ BOUNDS = {
     "lambda_pd": (0.0, 20.0, "per second"),
 }
 
-#: published parameter sets (reference §2.6): iAnt-ARGoS per-distribution sets and the FH16 baseline
+#: published parameter sets (docs/baselines.md, CPFA): iAnt-ARGoS per-distribution sets and the FH16 baseline
 PRESETS = {
     "iant_random": CPFAParams.from_degrees(0.51964, 8.163e-5, 11.034, 0.37008, 7.7985, 10.791, 0.15932),
     "iant_clustered": CPFAParams.from_degrees(0.20415, 9.406e-4, 12.996, 0.24979, 2.5118, 2.2442, 0.038218),

@@ -6,7 +6,7 @@ Robot i (= agent index + 1) of N runs a clockwise square spiral out of the nest 
     j = 0:  i, i, 2i, 2i            j >= 1:  2i + (2j-1)N, 2i + (2j-1)N, 2i + 2jN, 2i + 2jN
 
 so loop j has half-width h_j = i + jN and the N spirals interleave: every track x = +-m g, y = +-m g
-(m >= 1) is driven by exactly one robot (shared/reference/cpfa_ddsa.md §3.2). Waypoints are anchored on
+(m >= 1) is driven by exactly one robot (docs/reference.md §3.2). Waypoints are anchored on
 that lattice; a waypoint within ``hit_radius_m`` counts as reached and the next move is consumed. On a find
 (the world's pick-up: the holding flag rises) the robot drives to the nest, back to the find point, and
 resumes toward the waypoint it was heading to. Edge modes: ``argos`` (the reference rule: an out-of-range

@@ -1,4 +1,4 @@
-"""A plain per-agent-loop MAAC, written as the reference implementation is (shared/reference/maac.md §1).
+"""A plain per-agent-loop MAAC, written as the reference implementation is (docs/reference.md §1).
 
 Lists of per-agent ``nn.Sequential`` networks, one ``ModuleList`` per attention head, Python loops over agents
 and heads, one Adam per policy, sequential per-agent policy updates. It exists to pin the batched
