@@ -74,6 +74,10 @@ ABLATIONS = {
     "n96_spu200": grid("96 training resources, 4 rounds per 200 transitions", "n_resources:96"),
     "n48": grid("48 training resources, the reference's update rate (4 rounds per 100 transitions)",
                 "n_resources:48", params=()),
+    # beyond the paper (issue: learned foragers that search and come back), against the grid's centre
+    "n48_spu200_site": grid("the centre plus site memory: each robot observes its last pick-up site and how rich it "
+                            "was (world option site_memory; tested with it too)", "n_resources:48",
+                            "site_memory:True"),
     "n48_len200_spu200": grid("48 training resources, 200-step training episodes (the paper code's 48-resource run), "
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }
