@@ -57,6 +57,31 @@ class MAACReplayBuffer(ReplayBuffer):
         self._reward_sq_sum += np.square(rows64).sum(0)
         super().add(obs, next_obs, action, reward, done, infos)
 
+    # --- pickling (save_replay_buffer / load_replay_buffer): the filled rows only --------------------------
+    def _row_arrays(self) -> list[str]:
+        """The per-row arrays: every ndarray attribute whose first axis is the buffer's rows."""
+        return [k for k, v in vars(self).items()
+                if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == self.buffer_size]
+
+    def __getstate__(self) -> dict:
+        """A buffer that is not yet full pickles its filled rows only: a checkpoint at 100k transitions of a
+        1M-transition buffer is a tenth of the preallocated 2.4 GB. Loading restores the full capacity."""
+        state = dict(vars(self))
+        if not self.full:
+            state["_capacity_rows"] = {k: state[k].shape for k in self._row_arrays()}
+            for k in state["_capacity_rows"]:
+                state[k] = state[k][: self.pos].copy()
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        shapes = state.pop("_capacity_rows", {})
+        for k, shape in shapes.items():
+            filled = state[k]
+            full = np.zeros(shape, dtype=filled.dtype)
+            full[: len(filled)] = filled
+            state[k] = full
+        self.__dict__.update(state)
+
     def n_transitions(self) -> int:
         """Transitions stored, over all envs."""
         return self.size() * self.n_envs

@@ -169,3 +169,24 @@ def test_maac_policy_snapshot_acts_as_the_model(tmp_path):
     sampled_model = model.predict(obs, deterministic=False)[0]
     th.manual_seed(5)
     assert np.array_equal(snap.predict(obs, deterministic=False)[0], sampled_model)
+
+
+def test_maac_replay_buffer_saves_its_filled_rows_only(tmp_path):
+    import numpy as np
+
+    from tests.maac.helpers import fill_buffer, small_model
+
+    model = small_model(n_envs=2, buffer_size=20_000)
+    fill_buffer(model, steps=30)
+    path = tmp_path / "buffer.pkl"
+    model.save_replay_buffer(path)
+    assert path.stat().st_size < 2_000_000  # 30 of 10,000 rows (the preallocated buffer pickles to ~15 MB)
+    before = model.replay_buffer
+    model.load_replay_buffer(path)
+    after = model.replay_buffer
+    assert after.observations.shape == before.observations.shape and after.pos == before.pos == 30
+    for name in ("observations", "next_observations", "actions", "rewards", "dones", "agent_rewards"):
+        np.testing.assert_array_equal(getattr(after, name), getattr(before, name))
+    np.testing.assert_allclose(after.reward_statistics()[0], before.reward_statistics()[0])
+    fill_buffer(model, steps=5)  # and it keeps filling where it was
+    assert model.replay_buffer.pos == 35
