@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -29,19 +28,11 @@ import torch as th
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from maac_update import cpu_name  # noqa: E402
 RESULTS = ROOT / "benchmarks" / "results"
 PAPER_TRANSITIONS = 3_500_000
 REFERENCE_ROUND_S = 0.190  # the unmodified reference AttentionSAC, 2 cores (docs/reference.md §1.7)
-
-
-def cpu_name() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def buffer_gib_per_million(model) -> float:
