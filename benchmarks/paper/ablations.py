@@ -193,6 +193,29 @@ def grid_rows(episodes: int) -> list[dict]:
     return rows
 
 
+SNAPSHOTS = C.MODELS / "grid"
+
+
+def snapshot(name: str, marks: set[int]) -> None:
+    """Commit-sized policy snapshots of a grid run's best-on-validation and last checkpoints (the run folders are
+    git-ignored and do not always survive): benchmarks/paper/models/grid/<name>_<transitions>.pt."""
+    from maac_sb3 import MAAC
+    from maac_sb3.maac.snapshot import save_policy_snapshot
+
+    run = ablation_run(name)
+    found = grid_checkpoints(run)
+    SNAPSHOTS.mkdir(parents=True, exist_ok=True)
+    for old in SNAPSHOTS.glob(f"{name}_*.pt"):  # only the current best and last are kept
+        if int(old.stem.rsplit("_", 1)[1]) not in marks and int(old.stem.rsplit("_", 1)[1]) in found:
+            old.unlink()
+    for mark in marks:
+        path = SNAPSHOTS / f"{name}_{mark}.pt"
+        if mark in found and not path.exists():
+            save_policy_snapshot(MAAC.load(found[mark], device="cpu"), str(path), run=name, transitions=mark,
+                                 env=ENV, env_kwargs=list(run.env_kwargs), params=list(run.params), seed=run.seed,
+                                 test_world=test_world(run))
+
+
 def grid_report(episodes: int) -> str:
     """The training-world grid: each run's test score at every 100k checkpoint, and its best-on-validation and last
     checkpoints side by side. Writes ablation_grid.{md,csv}."""
@@ -217,6 +240,7 @@ def grid_report(episodes: int) -> str:
     for name, rs in by_run.items():
         best = max(rs, key=lambda r: float(r["validation"]))
         last = max(rs, key=lambda r: int(r["transitions"]))
+        snapshot(name, {int(best["transitions"]), int(last["transitions"])})
         lines.append(f"| {name} | {ABLATIONS[name].note} | {int(best['transitions']):,} | "
                      f"{cell(best, 'validation')} | {cell(best, 'argmax_at_1000')} | {cell(best, 'sampled_at_1000')} | "
                      f"{cell(last, 'argmax_at_1000')} ({int(last['transitions']) // 1000}k) | "

@@ -1,0 +1,154 @@
+"""What the speed work on MAAC's update round bought, part by part, measured in one run.
+
+    python benchmarks/maac_update_parts.py [--against REV] [--rounds 40]
+
+* the critic's attention core alone, on the paper's shapes (6 agents, batch 1024, 4 heads of 32): torch
+  operators (``attention_torch``) against the fused numba kernels (``attention``), forward without gradients,
+  and forward plus backward;
+* page faults per update round without and with ``keep_freed_memory`` (each in a fresh process, since glibc's
+  setting holds for the whole process);
+* the whole round (1M-transition buffer, as ``benchmarks/maac_update.py`` times it) of this checkout against
+  the code at git revision ``--against`` (default: the commit before the fused attention), in alternating fresh
+  processes, twice each: the honest before-and-after on the same machine at the same time.
+
+Writes benchmarks/results/maac_update_parts.md. Time it on a quiet machine (pause a training run first).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "benchmarks" / "results"
+BEFORE = "9a17cce"  # the last commit before the fused attention core and keep_freed_memory
+
+# run inside a fresh interpreter with the checkout ROOT first on sys.path
+ROUND = r"""
+import sys, resource
+root, malloc = sys.argv[1], sys.argv[2] == "1"
+sys.path[:0] = [root, root + "/benchmarks", root + "/envs"]
+import torch as th
+th.set_num_threads(2)
+from maac_update import make_model, fill_buffer, median_ms
+import maac_sb3
+assert maac_sb3.__file__.startswith(root), maac_sb3.__file__
+model = make_model(int(sys.argv[3]))
+fill_buffer(model, int(sys.argv[3]))
+from maac_sb3.common import perf
+if malloc and hasattr(perf, "keep_freed_memory"):
+    perf.keep_freed_memory()
+perf.flush_denormals()
+f = lambda: model.update_round(model.replay_buffer.sample(1024))
+for _ in range(5):
+    f()
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+med, best = median_ms(f, int(sys.argv[4]), warmup=0)
+faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / int(sys.argv[4])
+print(f"RESULT {med:.2f} {best:.2f} {faults:.1f}")
+"""
+
+
+def fresh_round(root: Path, malloc: bool, buffer: int, rounds: int) -> tuple[float, float, float]:
+    out = subprocess.run([sys.executable, "-c", ROUND, str(root), "1" if malloc else "0", str(buffer), str(rounds)],
+                         capture_output=True, text=True, check=True).stdout
+    line = next(x for x in out.splitlines() if x.startswith("RESULT"))
+    med, best, faults = map(float, line.split()[1:])
+    return med, best, faults
+
+
+def attention_rows(repeats: int = 30) -> list[tuple[str, float, float]]:
+    sys.path.insert(0, str(ROOT))
+    import torch as th
+
+    from maac_sb3.maac.attention import attention, attention_torch
+
+    th.set_num_threads(2)
+    n, b, heads, hidden = 6, 1024, 4, 128
+    mask = th.eye(n, dtype=th.bool).view(n, 1, 1, n)
+    q, k, v = (th.randn(n, b, hidden, requires_grad=True) for _ in range(3))
+    grad_x = th.randn(n, b, hidden)
+
+    def timed(fn) -> float:
+        for _ in range(3):
+            fn()
+        times = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t)
+        return statistics.median(times) * 1e3
+
+    rows = []
+    for name, core in (("torch operators", lambda: attention_torch(q, k, v, heads, mask)),
+                       ("fused numba kernels", lambda: attention(q, k, v, heads, mask))):
+        def forward(core=core):
+            with th.no_grad():
+                core()
+
+        def both(core=core):
+            x, _, reg = core()
+            ((x * grad_x).sum() + reg).backward()
+
+        rows.append((name, timed(forward), timed(both)))
+    return rows
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--against", default=BEFORE, help=f"git revision to compare the round with (default {BEFORE})")
+    p.add_argument("--rounds", type=int, default=40)
+    p.add_argument("--buffer-size", type=int, default=1_000_000)
+    args = p.parse_args()
+    load = tuple(round(x, 2) for x in os.getloadavg())
+    att = attention_rows()
+    faults = {m: fresh_round(ROOT, m, 100_000, args.rounds) for m in (False, True)}
+    rounds: dict[str, list[tuple[float, float, float]]] = {"before": [], "after": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        old = Path(tmp) / "before"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(old), args.against],
+                       check=True)
+        try:
+            for _ in range(2):
+                rounds["before"].append(fresh_round(old, True, args.buffer_size, args.rounds))
+                rounds["after"].append(fresh_round(ROOT, True, args.buffer_size, args.rounds))
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
+    rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                         text=True).stdout.strip()
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from maac_update import cpu_name
+
+    lines = ["# MAAC update round: the speed work, part by part", "",
+             f"`python benchmarks/maac_update_parts.py --against {args.against}` at {rev} on {cpu_name()}, 2 torch "
+             f"threads; load average before the run {load}.", "",
+             "The critic's attention core alone (6 agents, batch 1024, 4 heads of 32), median of 30 calls:", "",
+             "| core | forward, no gradients (ms) | forward and backward (ms) |", "|---|---:|---:|"]
+    lines += [f"| {name} | {fwd:.2f} | {both:.2f} |" for name, fwd, both in att]
+    lines += ["", f"Page faults per update round (100k-transition buffer, {args.rounds} rounds, fresh processes): "
+              f"{faults[False][2]:.0f} without `keep_freed_memory`, {faults[True][2]:.1f} with it "
+              f"(rounds {faults[False][0]:.1f} and {faults[True][0]:.1f} ms).", "",
+              f"The whole round ({args.buffer_size:,}-transition buffer, median of {args.rounds} rounds), this "
+              f"checkout against {args.against}, alternating fresh processes:", "",
+              "| run | code at | median ms | min ms |", "|---|---|---:|---:|"]
+    for k in range(2):
+        for label, code in (("before", args.against), ("after", rev)):
+            med, best, _ = rounds[label][k]
+            lines.append(f"| {label} {k + 1} | {code} | {med:.1f} | {best:.1f} |")
+    before = statistics.mean(r[0] for r in rounds["before"])
+    after = statistics.mean(r[0] for r in rounds["after"])
+    change = 100 * (after / before - 1)
+    lines += ["", f"Mean of the medians: {before:.1f} ms before, {after:.1f} ms after ({change:+.0f} %)."]
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "maac_update_parts.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
