@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> None:
         path, run_dir = find_model(args.algo, args.folder, env_id, args.exp_id, args.load_best,
                                    args.load_checkpoint, args.load_last_checkpoint, args.model)
         kwargs = evaluation_env_kwargs(args.algo, run_dir, env_id, parse_env_kwargs(args.env_kwargs),
-                                       args.max_steps)
+                                       args.max_steps, path)
         model = load_for_predict(args.algo, path)
         if args.gif:
             env = ForagingVecEnv(1, env_id, render_mode="rgb_array", render_size=args.size, **kwargs)

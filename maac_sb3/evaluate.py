@@ -56,7 +56,7 @@ def evaluate(algo: str, model_path: str, run_dir: str | None, env_id: str, episo
     The world is ``env_id``'s test world for the training run (``run_dir``'s saved config, if any: what its robots
     observe is kept, its resource count, episode length and reward are not), then ``env_kwargs``, then
     ``max_steps``."""
-    kwargs = evaluation_env_kwargs(algo, run_dir, env_id, env_kwargs, max_steps)
+    kwargs = evaluation_env_kwargs(algo, run_dir, env_id, env_kwargs, max_steps, model_path)
     model = load_for_predict(algo, model_path)
     env = ForagingVecEnv(episodes, env_id, **kwargs)
     check_model_fits(algo, model, env)
@@ -203,7 +203,8 @@ def main(argv: list[str] | None = None) -> dict[str, EpisodeResults]:
             t = time.perf_counter()
             results[name] = evaluate(algo, path, run_dir, env_id, args.episodes, args.max_steps, args.seed,
                                      env_kwargs, not args.stochastic, progress=not args.no_progress)
-            world = config_for(env_id, **evaluation_env_kwargs(algo, run_dir, env_id, env_kwargs, args.max_steps))
+            world = config_for(env_id, **evaluation_env_kwargs(algo, run_dir, env_id, env_kwargs, args.max_steps,
+                                                               path))
             sources[name] = {"model": path, "seconds": round(time.perf_counter() - t, 2),
                              "world": f"{world.n_resources} resources, {world.max_steps} steps"}
     except user_errors() as err:

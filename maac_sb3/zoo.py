@@ -445,30 +445,48 @@ def find_model(algo: str, folder: str, env_id: str, exp_id: int = 0, load_best: 
     return path, run_dir
 
 
-def trained_env_kwargs(run_dir: str | None, env_id: str | None = None) -> dict:
-    """The env kwargs a zoo run trained with (its saved ``<train env>/config.yml``), or {}."""
+def model_world(model_path: str | None) -> dict | None:
+    """The world a model file recorded (every ``ForagingConfig`` field), without loading the model: a MAAC zip's
+    ``world``, a scripted controller's ``config``; None for a file that records none (older MAAC zips, PPO)."""
+    import json
+    import zipfile
+
+    if model_path is None or not os.path.isfile(model_path):
+        return None
+    try:
+        with zipfile.ZipFile(model_path) as zf:
+            names = set(zf.namelist())
+            name = "data" if "data" in names else "data.json"  # SB3's zips, ours for the scripted controllers
+            data = json.loads(zf.read(name))
+    except (zipfile.BadZipFile, KeyError, OSError, ValueError):
+        return None
+    world = data.get("world", data.get("config"))
+    return world if isinstance(world, dict) else None
+
+
+def trained_env_kwargs(run_dir: str | None, env_id: str | None = None, model_path: str | None = None) -> dict:
+    """The env kwargs a model trained with: its zoo run's saved ``<train env>/config.yml``; else the world its
+    file recorded (``model_world``); else {}."""
     import yaml
 
-    if run_dir is None:
-        return {}
-    found = sorted(glob.glob(os.path.join(run_dir, "*", "config.yml")))
-    preferred = os.path.join(run_dir, env_id or "", "config.yml")
+    found = sorted(glob.glob(os.path.join(run_dir, "*", "config.yml"))) if run_dir else []
+    preferred = os.path.join(run_dir or "", env_id or "", "config.yml")
     path = preferred if preferred in found else (found[0] if found else None)
     if path is None:
-        return {}
+        return model_world(model_path) or {}
     with open(path) as f:
         saved = yaml.load(f, Loader=yaml.UnsafeLoader)  # our own file: an OrderedDict the zoo wrote
     return dict(saved.get("env_kwargs") or {})
 
 
 def evaluation_env_kwargs(algo: str, run_dir: str | None, env_id: str, overrides: dict | None,
-                          max_steps: int) -> dict:
+                          max_steps: int, model_path: str | None = None) -> dict:
     """The world a saved model is evaluated or watched in: the test world of the run's training env kwargs
     (the env id's world, with what the robots observe kept from training and the training-only fields, such as
     the resource count and episode length, at their defaults: ``test_world_kwargs``), then ``overrides``, then
     ``max_steps``, in the algorithm's action mode."""
-    return harness_env_kwargs(algo, {**test_world_kwargs(trained_env_kwargs(run_dir, env_id)), **(overrides or {}),
-                                     "max_steps": max_steps})
+    trained = trained_env_kwargs(run_dir, env_id, model_path)
+    return harness_env_kwargs(algo, {**test_world_kwargs(trained), **(overrides or {}), "max_steps": max_steps})
 
 
 def check_model_fits(algo: str, model, venv) -> None:

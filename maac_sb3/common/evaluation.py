@@ -17,18 +17,19 @@ from .ceiling import ceiling
 from .vec_env import ForagingVecEnv
 
 
-# world kwargs that shape training only: a model is tested in 1000-step episodes on the paper's 256 resources,
-# counting resources, whatever episode length, resource count and reward it trained with
-TRAINING_ONLY_KWARGS = ("max_steps", "n_resources", "hold_reward")
+# what a model carries from its training world into its test world: the robots and what they sense and observe
+# (the policy's inputs and actions depend on them). Everything else, the world around them (layout, resource
+# count, blocks, arena, episode length, reward), is the test env id's: a model is tested in 1000-step episodes
+# on the paper's 256 resources whatever world it trained in.
+ROBOT_FIELDS = ("n_agents", "agent_radius_m", "agent_mass_kg", "accel_m_s2", "action_mode", "max_speed_per_step_m",
+                "sensing_radius_m", "n_observed_resources", "n_observed_blocks", "share_detections", "site_memory")
 
 
 def test_world_kwargs(train_kwargs: dict | None) -> dict:
-    """The env kwargs of the world a model trained with ``train_kwargs`` is tested (and validated) in: the
-    env id's world (the paper's Table I) with what the robots observe and do kept from training (shared
-    detections, sensing, action mode ...), and the training-only fields (episode length, resource count,
-    reward ``r_*``, ``hold_reward``) left at their defaults."""
-    return {k: v for k, v in (train_kwargs or {}).items()
-            if k not in TRAINING_ONLY_KWARGS and not k.startswith("r_")}
+    """The env kwargs of the world a model trained with ``train_kwargs`` (its overrides, or its full recorded
+    world) is tested and validated in: the test env id's world, with the robots kept from training
+    (:data:`ROBOT_FIELDS`: what they are, sense and observe, e.g. shared detections, site memory)."""
+    return {k: v for k, v in (train_kwargs or {}).items() if k in ROBOT_FIELDS}
 
 
 @dataclass

@@ -34,6 +34,28 @@ def config_for(env_id: str | None = None, **kwargs) -> ForagingConfig:
     return make_config(**{**ENV_IDS[name], **kwargs})
 
 
+def world_of(env) -> ForagingConfig | None:
+    """The world config behind ``env`` (a ForagingVecEnv, possibly VecEnv-wrapped, or a foraging gymnasium env),
+    or None for another env. Only the public configuration is read, never the world's state."""
+    config = getattr(env, "config", None)
+    if config is None and hasattr(env, "get_attr"):  # an SB3 VecEnvWrapper forwards attributes
+        try:
+            config = env.get_attr("config", indices=[0])[0]
+        except AttributeError:
+            config = None
+    if config is None and hasattr(env, "unwrapped"):  # a gymnasium wrapper
+        config = getattr(env.unwrapped, "config", None)
+    return config if isinstance(config, ForagingConfig) else None
+
+
+def world_record(config: ForagingConfig | None) -> dict | None:
+    """Every field of a world config as JSON-able values (what a model and a run's manifest record)."""
+    import dataclasses
+    import json
+
+    return None if config is None else json.loads(json.dumps(dataclasses.asdict(config)))
+
+
 class ForagingVecEnv(VecEnv):
     """``ForagingVecEnv(num_envs, env_id="ForagingSemiClustered-v0", seed=None, **config_kwargs)``."""
 

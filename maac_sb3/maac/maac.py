@@ -20,6 +20,7 @@ from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 
 from maac_sb3.common.contract import EnvContractError, check_spaces
 from maac_sb3.common.perf import flush_denormals, keep_freed_memory
+from maac_sb3.common.vec_env import world_of, world_record
 from maac_sb3.maac.buffers import MAACReplayBuffer, MAACReplayBufferSamples
 from maac_sb3.maac.policies import (BatchMoments, MAACPolicy, PolicySample, actor_parameters_per_agent_clip,
                                     attention_entropy, batch_moments, sample_actions)
@@ -88,6 +89,10 @@ class MAAC(OffPolicyAlgorithm):
     :param verbose: 0, 1 or 2
     :param seed: seed for torch, numpy, random and the env
     :param device: "cpu", "cuda" or "auto"
+
+    ``model.world``: every field of the foraging world the model was built for (``dataclasses.asdict`` of its
+    ``ForagingConfig``; None for another env), saved in the zip and kept by ``load``, so a model file alone says
+    what world it trained in.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MAACPolicy, "MAACPolicy": MAACPolicy}
@@ -154,7 +159,8 @@ class MAAC(OffPolicyAlgorithm):
         self.bf16 = bf16
         self.flush_denormals = flush_denormals
         self._pending_rounds = 0
-        if _init_setup_model:
+        if _init_setup_model:  # a new model records its world; a loaded one keeps what its zip recorded
+            self.world = world_record(world_of(self.env))
             self._setup_model()
 
     # --- set-up ------------------------------------------------------------------------------------------

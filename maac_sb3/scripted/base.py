@@ -21,7 +21,7 @@ import numpy as np
 
 from mpe_foraging import ConfigError, ForagingConfig, ObservationLayout
 
-from ..common.vec_env import config_for
+from ..common.vec_env import config_for, world_of
 
 #: written into every saved model; ``load`` refuses files of a newer format
 FORMAT_NAME = "maac_sb3.scripted"
@@ -64,15 +64,8 @@ def env_config(env) -> ForagingConfig:
         return config_for(env, action_mode="velocity")
     if isinstance(env, ForagingConfig):
         return env
-    config = getattr(env, "config", None)
-    if config is None and hasattr(env, "get_attr"):  # an SB3 VecEnvWrapper forwards attributes
-        try:
-            config = env.get_attr("config", indices=[0])[0]
-        except AttributeError:
-            config = None
-    if config is None and hasattr(env, "unwrapped"):  # a gymnasium wrapper
-        config = getattr(env.unwrapped, "config", None)
-    if not isinstance(config, ForagingConfig):
+    config = world_of(env)
+    if config is None:
         raise ScriptedModelError(f"cannot find a ForagingConfig behind env {env!r}: pass an mpe_foraging env id, "
                                  "a ForagingVecEnv, a foraging gymnasium env or a ForagingConfig")
     return config

@@ -190,3 +190,19 @@ def test_maac_replay_buffer_saves_its_filled_rows_only(tmp_path):
     np.testing.assert_allclose(after.reward_statistics()[0], before.reward_statistics()[0])
     fill_buffer(model, steps=5)  # and it keeps filling where it was
     assert model.replay_buffer.pos == 35
+
+
+def test_maac_zip_records_its_world_and_evaluation_reads_it(tmp_path):
+    from maac_sb3 import MAAC
+    from maac_sb3.common import ForagingVecEnv
+    from maac_sb3.zoo import evaluation_env_kwargs, model_world
+
+    env = ForagingVecEnv(2, "ForagingSemiClustered-v0", seed=0, n_resources=48, max_steps=50, site_memory=True)
+    model = MAAC("MlpPolicy", env, buffer_size=2000, batch_size=32, learning_starts=32)
+    assert model.world["n_resources"] == 48 and model.world["site_memory"] is True
+    model.save(tmp_path / "m.zip")
+    assert MAAC.load(tmp_path / "m.zip").world == model.world  # the zip keeps it
+    assert model_world(str(tmp_path / "m.zip")) == model.world  # readable without loading the model
+    # a model file alone: tested in the env id's world (256 resources), with the robots it trained with
+    kwargs = evaluation_env_kwargs("maac", None, "ForagingSemiClustered-v0", None, 1000, str(tmp_path / "m.zip"))
+    assert kwargs["site_memory"] is True and "n_resources" not in kwargs and kwargs["max_steps"] == 1000
