@@ -99,8 +99,9 @@ MODEL_CLASSES = {"maac": MAAC, "cpfa": CPFA, "ddsa": DDSA, "ppo": PPO}
 
 # --- PPO's parameter-sharing view ----------------------------------------------------------------------
 class MarkTimeLimits(VecEnvWrapper):
-    """SuperSuit's SB3 wrapper never sets ``TimeLimit.truncated`` (docs/reference.md §4.2, P7): mark every agent slot whose
-    world hit ``max_steps`` with resources left, so PPO bootstraps there instead of treating it as an end."""
+    """SuperSuit's SB3 wrapper never sets ``TimeLimit.truncated`` (docs/reference.md §4.2, P7): mark every agent
+    slot whose world hit ``max_steps`` with resources left, so PPO bootstraps there instead of treating it as an
+    end."""
 
     def __init__(self, venv: VecEnv, max_steps: int, n_resources: int):
         super().__init__(venv)
