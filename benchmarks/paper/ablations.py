@@ -2,6 +2,7 @@
 
     python benchmarks/paper/ablations.py                       # evaluate the ablations trained so far
     python benchmarks/paper/ablations.py --train horizon_1000  # train (or resume) one first, then evaluate
+    python benchmarks/paper/ablations.py --grid-only           # the training-world grid's table alone
 
 Each ablation is maac on ForagingSemiClustered-v0 with the paper's hyperparameters and one change, trained for
 its budget (500k transitions unless it says otherwise) into runs/paper/ablations/<name>/ (git-ignored; it resumes
@@ -15,6 +16,16 @@ benchmarks/results/paper/ablations.{md,csv}.
 The checkpoints are not committed (the run folders are gigabytes with their replay buffers). A row whose
 checkpoint is no longer on disk is kept as the committed ablations.csv has it, what this script measured when
 the checkpoint was there, and the table marks it; a row never measured says "not trained".
+
+The training-world grid (``grid(...)`` rows: the paper preset trained in another world, 1M transitions, judged
+at every 100k checkpoint) has its own table, ablation_grid.{md,csv}: each checkpoint on the validation worlds
+(what selects) and on the test worlds (what is reported), the best on validation beside the last, and a policy
+snapshot of each in benchmarks/paper/models/grid/. Rows already in ablation_grid.csv are not measured again
+unless ``--remeasure``. The grid's runs, one after another, as a session queues them:
+
+    for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n96_spu200 n48 n48_len200_spu200; do
+        python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
+    python benchmarks/paper/ablations.py --grid-only
 """
 
 from __future__ import annotations
@@ -170,8 +181,9 @@ def grid_measure(name: str, mark: int, path: Path, world: dict, episodes: int) -
     return row
 
 
-def grid_rows(episodes: int) -> list[dict]:
-    """Every grid run's checkpoints, measured now where on disk, else as the committed ablation_grid.csv has them."""
+def grid_rows(episodes: int, remeasure: bool = False) -> list[dict]:
+    """Every grid run's checkpoints: as the committed ablation_grid.csv has them, and measured now where a
+    checkpoint on disk has no row yet (or every checkpoint on disk, with ``remeasure``)."""
     import csv
 
     earlier = {}
@@ -186,10 +198,10 @@ def grid_rows(episodes: int) -> list[dict]:
         found = grid_checkpoints(run)
         marks = sorted(set(found) | {m for (n, m) in earlier if n == name})
         for mark in marks:
-            if mark in found:
+            if mark in found and (remeasure or (name, mark) not in earlier):
                 rows.append(grid_measure(name, mark, found[mark], test_world(run), episodes))
             else:
-                rows.append({**earlier[(name, mark)], "kept": "1"})
+                rows.append({**earlier[(name, mark)], **({} if mark in found else {"kept": "1"})})
     return rows
 
 
@@ -216,10 +228,10 @@ def snapshot(name: str, marks: set[int]) -> None:
                                  test_world=test_world(run))
 
 
-def grid_report(episodes: int) -> str:
+def grid_report(episodes: int, remeasure: bool = False) -> str:
     """The training-world grid: each run's test score at every 100k checkpoint, and its best-on-validation and last
     checkpoints side by side. Writes ablation_grid.{md,csv}."""
-    rows = grid_rows(episodes)
+    rows = grid_rows(episodes, remeasure)
     by_run: dict[str, list[dict]] = {}
     for r in rows:
         by_run.setdefault(r["name"], []).append(r)
@@ -257,6 +269,8 @@ def main() -> None:
     p.add_argument("--train", nargs="*", default=[], metavar="NAME", help=f"train these first: {', '.join(ABLATIONS)}")
     p.add_argument("--episodes", type=int, default=C.EPISODES)
     p.add_argument("--skip-evaluation", action="store_true", help="train only (a queue of runs evaluates once, after)")
+    p.add_argument("--grid-only", action="store_true", help="only the training-world grid's table")
+    p.add_argument("--remeasure", action="store_true", help="measure again the grid checkpoints that have rows")
     args = p.parse_args()
     for name in args.train:
         if name not in ABLATIONS:
@@ -267,7 +281,9 @@ def main() -> None:
             subprocess.run(cmd, check=True, cwd=C.ROOT)
     if args.skip_evaluation:
         return
-    print(grid_report(args.episodes))
+    print(grid_report(args.episodes, args.remeasure))
+    if args.grid_only:
+        return
     models = []  # (name, label, budget, checkpoint, test world): the paper run at every budget an ablation uses, first
     for budget in sorted({a.budget for a in ABLATIONS.values() if not a.grid}):
         models.append(("maac_semi", "maac_semi (the paper's run, its checkpoint)", budget,
