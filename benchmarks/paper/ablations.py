@@ -152,8 +152,11 @@ def cell(row: dict, key: str) -> str:
     return _pm(float(row[key]), float(row[f"{key}_ci95"]))
 
 
-GRID_CSV = C.RESULTS / "ablation_grid.csv"
 GRID_STEP = 100_000
+
+
+def grid_csv() -> Path:
+    return C.RESULTS / "ablation_grid.csv"
 
 
 def grid_checkpoints(run: C.Run) -> dict[int, Path]:
@@ -187,8 +190,8 @@ def grid_rows(episodes: int, remeasure: bool = False) -> list[dict]:
     import csv
 
     earlier = {}
-    if GRID_CSV.exists():
-        with open(GRID_CSV, newline="") as f:
+    if grid_csv().exists():
+        with open(grid_csv(), newline="") as f:
             earlier = {(r["name"], int(r["transitions"])): r for r in csv.DictReader(f)}
     rows = []
     for name, a in ABLATIONS.items():
@@ -205,7 +208,8 @@ def grid_rows(episodes: int, remeasure: bool = False) -> list[dict]:
     return rows
 
 
-SNAPSHOTS = C.MODELS / "grid"
+def snapshots_dir() -> Path:
+    return C.MODELS / "grid"
 
 
 def snapshot(name: str, marks: set[int]) -> None:
@@ -216,12 +220,13 @@ def snapshot(name: str, marks: set[int]) -> None:
 
     run = ablation_run(name)
     found = grid_checkpoints(run)
-    SNAPSHOTS.mkdir(parents=True, exist_ok=True)
-    for old in SNAPSHOTS.glob(f"{name}_*.pt"):  # only the current best and last are kept
+    folder = snapshots_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    for old in folder.glob(f"{name}_*.pt"):  # only the current best and last are kept
         if int(old.stem.rsplit("_", 1)[1]) not in marks and int(old.stem.rsplit("_", 1)[1]) in found:
             old.unlink()
     for mark in marks:
-        path = SNAPSHOTS / f"{name}_{mark}.pt"
+        path = folder / f"{name}_{mark}.pt"
         if mark in found and not path.exists():
             save_policy_snapshot(MAAC.load(found[mark], device="cpu"), str(path), run=name, transitions=mark,
                                  env=ENV, env_kwargs=list(run.env_kwargs), params=list(run.params), seed=run.seed,
@@ -260,7 +265,7 @@ def grid_report(episodes: int, remeasure: bool = False) -> str:
     if any(r.get("kept") for r in rows):
         lines += ["", "Rows whose checkpoints are no longer on disk are kept from the committed ablation_grid.csv."]
     lines += ["", "Train a row: `python benchmarks/paper/ablations.py --train NAME` (the command it runs is printed)."]
-    C.write_csv(GRID_CSV, [{k: v for k, v in r.items() if k != "kept"} for r in rows])
+    C.write_csv(grid_csv(), [{k: v for k, v in r.items() if k != "kept"} for r in rows])
     return C.write_md(C.RESULTS / "ablation_grid.md", "MAAC training-world grid", lines)
 
 

@@ -76,8 +76,10 @@ def test_ablations_keep_the_rows_whose_checkpoints_are_gone(tmp_path, monkeypatc
     import ablations as A
 
     monkeypatch.setattr(C, "RESULTS", tmp_path)
+    monkeypatch.setattr(A, "snapshots_dir", lambda: tmp_path / "models")
     monkeypatch.setattr(A, "CSV", tmp_path / "ablations.csv")
     monkeypatch.setattr(A, "at_budget", lambda run, budget: None)  # no checkpoint on disk
+    monkeypatch.setattr(A, "grid_checkpoints", lambda run: {})  # nor any of the grid's
     row = {"name": "horizon_1000", "run": "old label", "transitions": "500000"}
     for mode in ("argmax", "sampled"):
         for k in A.METRICS:
@@ -91,3 +93,26 @@ def test_ablations_keep_the_rows_whose_checkpoints_are_gone(tmp_path, monkeypatc
     assert "| seed_1: " in md and "not trained" in md and "Kept from the committed ablations.csv" in md
     kept = A.committed_rows()[("horizon_1000", 500_000)]
     assert kept["sampled_at_1000"] == "53.05" and kept["run"].startswith("horizon_1000: ")
+    assert not (tmp_path / "models").exists() or not any((tmp_path / "models").rglob("*.pt"))
+
+
+def test_ablation_grid_keeps_measured_rows_and_reports_best_on_validation(tmp_path, monkeypatch):
+    import ablations as A
+
+    monkeypatch.setattr(C, "RESULTS", tmp_path)
+    monkeypatch.setattr(A, "snapshots_dir", lambda: tmp_path / "models")
+    monkeypatch.setattr(A, "grid_checkpoints", lambda run: {})
+    rows = []
+    for mark, val, test in ((100_000, "5.0", "4.0"), (200_000, "30.0", "28.0"), (300_000, "20.0", "35.0")):
+        row = {"name": "n48_spu200", "transitions": str(mark), "validation": val, "validation_ci95": "1.0"}
+        for mode in ("argmax", "sampled"):
+            for k in ("at_1000", "agent_collisions"):
+                row[f"{mode}_{k}"], row[f"{mode}_{k}_ci95"] = test, "2.0"
+        rows.append(row)
+    C.write_csv(A.grid_csv(), rows)
+    md = A.grid_report(20)
+    assert "| n48_spu200 | 4.0 | 28.0 | 35.0 |" in md  # every checkpoint, on the test worlds
+    best = next(x for x in md.splitlines() if x.startswith("| n48_spu200 | 48 training"))
+    # selected on validation (200k), not on the test worlds (300k would win there); the last beside it
+    assert "| 200,000 | 30.0 ± 1.0 | 28.0 ± 2.0 |" in best and "35.0 ± 2.0 (300k)" in best
+    assert "kept from the committed ablation_grid.csv" in md
