@@ -102,15 +102,19 @@ def prepare_argv(argv: list[str]) -> tuple[list[str], str | None, str | None]:
 
 
 class GracefulStop:
-    """SIGINT and SIGTERM stop a training run the way Ctrl-C stops the zoo's: the model is saved, and so is a
-    checkpoint with its replay buffer at the step reached (``--resume`` continues from there), then the process
-    exits with 128 + the signal's number (130, 143), not 0 as a finished run does.
+    """SIGINT and SIGTERM stop a training run gracefully: the model is saved, and so is a checkpoint with its
+    replay buffer at the step reached (with ``--save-freq``; ``--resume`` continues from there), then the
+    process exits with 128 + the signal's number (130, 143), not 0 as a finished run does.
 
-    SIGINT gets Python's handler back even where the run was started with it ignored (a background job of a
-    shell without job control, ``nohup ... &``), so ``kill -INT`` works on it too. A second signal while the
-    run is saving is ignored: the save finishes."""
+    While a MAAC or PPO run trains (``cooperative``), a signal only sets ``signum``: ``StopOnSignal`` ends
+    ``learn`` at the next vector step, so an update round is never cut in half. Elsewhere (set-up, the other
+    algorithms, a hyperparameter search) it raises KeyboardInterrupt, the zoo's Ctrl-C. SIGINT gets a handler
+    even where the run was started with it ignored (a background job of a shell without job control, ``nohup
+    ... &``), so ``kill -INT`` works on it too. A second signal while the run is stopping is ignored: the save
+    finishes."""
 
     signum: int | None = None
+    cooperative = False  # set by the experiment manager once StopOnSignal is among the callbacks
 
     @classmethod
     def install(cls) -> None:
@@ -124,7 +128,8 @@ class GracefulStop:
         if cls.signum is not None:
             return  # already stopping: let the save finish
         cls.signum = signum
-        raise KeyboardInterrupt
+        if not cls.cooperative:
+            raise KeyboardInterrupt
 
     @classmethod
     def exit_code(cls) -> int:
@@ -154,6 +159,9 @@ def main(argv: list[str] | None = None) -> None:
         zoo_train.train()
     except user_errors() as err:
         raise SystemExit(f"maac_sb3.train: error: {err}") from None
+    except KeyboardInterrupt:  # a signal outside the training loop (set-up, loading): nothing to save yet
+        print("Stopped by a signal before training could save anything", file=sys.stderr)
+        sys.exit(GracefulStop.exit_code() or 130)
     if GracefulStop.signum is not None:
         print(f"Stopped by signal {GracefulStop.signum} at the step reached; the model and a checkpoint are saved "
               "(continue with --resume RUN_DIR)", file=sys.stderr)

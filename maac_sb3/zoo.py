@@ -31,7 +31,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
-from maac_sb3.common.callbacks import AtomicCheckpointCallback, ForagingMetricsCallback, ValidationCallback
+from maac_sb3.common.callbacks import (AtomicCheckpointCallback, ForagingMetricsCallback, StopOnSignal,
+                                      ValidationCallback)
 from maac_sb3.common.evaluation import test_world_kwargs
 from maac_sb3.common.seeds import EVAL_CALLBACK_OFFSET, validation_seeds
 from maac_sb3.common.vec_env import ForagingVecEnv, config_for
@@ -346,6 +347,9 @@ class ForagingExperimentManager(ExperimentManager):
                     config_for(self.env_id, **self.eval_env_kwargs), eval_freq=cb.eval_freq,
                     seeds=validation_seeds(self.n_eval_episodes), save_path=self.save_path, verbose=self.verbose)
         self.callbacks.append(ForagingMetricsCallback(agents_per_world=agents if self.algo == "ppo" else 1))
+        if self.stop is not None and self.algo in ("maac", "ppo"):  # SB3 learning loops: stop at a step boundary
+            self.callbacks.append(StopOnSignal(self.stop))
+            self.stop.cooperative = True
 
     def _save_config(self, saved_hyperparams: dict[str, Any]) -> None:
         if self.resume_dir is None:  # a resumed run keeps the config, args and command it started with
@@ -360,11 +364,11 @@ class ForagingExperimentManager(ExperimentManager):
     stop = None  # maac_sb3.train.GracefulStop: set when the CLI handles SIGINT/SIGTERM
 
     def save_trained_model(self, model) -> None:
+        super().save_trained_model(model)  # the small model first: a grace period may end before the buffer is out
         if self.stop is not None and self.stop.signum is not None:  # stopped by a signal: a resumable checkpoint
             for cb in self.callbacks:
-                if isinstance(cb, AtomicCheckpointCallback):
+                if isinstance(cb, AtomicCheckpointCallback) and getattr(cb, "model", None) is not None:
                     cb.save_now()
-        super().save_trained_model(model)
         write_manifest(self.save_path, self.algo, self.env_id, self.seed, self.n_timesteps, model,
                        getattr(self, "_started", None))
 

@@ -31,6 +31,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
 from __future__ import annotations
 
 import argparse
+import re
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -222,8 +223,9 @@ def snapshot(name: str, marks: set[int]) -> None:
     found = grid_checkpoints(run)
     folder = snapshots_dir()
     folder.mkdir(parents=True, exist_ok=True)
-    for old in folder.glob(f"{name}_*.pt"):  # only the current best and last are kept
-        if int(old.stem.rsplit("_", 1)[1]) not in marks and int(old.stem.rsplit("_", 1)[1]) in found:
+    for old in folder.glob("*.pt"):  # only the current best and last are kept (while the checkpoint is on disk)
+        m = re.fullmatch(rf"{re.escape(name)}_(\d+)", old.stem)
+        if m and int(m.group(1)) not in marks and int(m.group(1)) in found:
             old.unlink()
     for mark in marks:
         path = folder / f"{name}_{mark}.pt"

@@ -30,6 +30,7 @@ _TINY = np.float32(1e-12)
 _SKIN = np.float32(1e-5)  # contacts end this far outside the block surface, clear of rounding
 _CUTOFF = np.float32(20.0)  # softplus tail beyond 20 margins is < 2e-9 of the force scale: skipped
 CHUNK = 16  # worlds per parallel task
+SITE_RICHNESS_CAP = 20  # site memory counts the other sensed resources up to this (inside the observation bound)
 TILE = 32  # resources per tile of the candidate compaction
 
 # discrete actions: no-op, +x, -x, +y, -y (MPE)
@@ -474,7 +475,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                         site[w, i, 0] = res[w, 0, m]
                         site[w, i, 1] = res[w, 1, m]
                         site[w, i, 2] = _ONE
-                        site[w, i, 3] = np.float32(rich)
+                        site[w, i, 3] = np.float32(min(rich, SITE_RICHNESS_CAP))
                         held[w, i] = m
                         res_status[w, m] = 1
                         res[w, 0, m] = SENTINEL

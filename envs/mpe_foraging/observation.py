@@ -12,7 +12,7 @@ Agent i observes, in this order (metres, m/s, flags in {0, 1}):
   of their centre, nearest first, zero-padded (all zeros in worlds without blocks);
 * ``site`` (4, only with ``site_memory``): its last pick-up site as (dx, dy, known, richness): the offset to
   where it last picked up a resource, 1 once it has picked one up, and how many other resources on the ground
-  it sensed at that moment (CPFA's site fidelity, to be learned); all zeros before its first pick-up.
+  it sensed at that moment, up to 20 (CPFA's site fidelity, to be learned); all zeros before its first pick-up.
 """
 
 from __future__ import annotations

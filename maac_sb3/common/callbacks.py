@@ -30,6 +30,15 @@ def episode_metrics(info: dict) -> dict[str, float]:
     return out
 
 
+def crossed(model, every_calls: int) -> bool:
+    """Whether this vector step took the model's transition count across a multiple of ``every_calls`` vector
+    steps' worth of transitions. Counting transitions rather than the callback's calls keeps a resumed run's
+    checkpoints and validations on the same marks (100k, 200k ...) wherever the segment before it stopped."""
+    period = every_calls * model.n_envs
+    t = model.num_timesteps
+    return t // period > (t - model.n_envs) // period
+
+
 class ForagingMetricsCallback(BaseCallback):
     """Log the foraging metrics of finished training episodes (see the module docstring).
 
@@ -94,13 +103,14 @@ class AtomicCheckpointCallback(CheckpointCallback):
         self._buffers = [p for _, p in sorted(found)]
 
     def _on_step(self) -> bool:
-        if self.n_calls % self.save_freq != 0:
+        if not crossed(self.model, self.save_freq):
             return True
         self.save_now()
         return True
 
     def save_now(self) -> str:
         """Write a checkpoint (and its replay buffer) at the model's current step; returns the model's path."""
+        self.num_timesteps = self.model.num_timesteps  # the name says the step the files hold
         for stale in glob.glob(os.path.join(self.save_path, "*.part")):  # a write a stop interrupted
             os.remove(stale)
         buffer = getattr(self.model, "replay_buffer", None)
@@ -168,10 +178,19 @@ class ValidationCallback(BaseCallback):
 
         if self.csv_path and os.path.exists(self.csv_path):  # a resumed run: the best of earlier segments stands
             with open(self.csv_path, newline="") as f:
-                self.best = max([float(r["collected"]) for r in csv.DictReader(f)], default=-np.inf)
+                rows = list(csv.DictReader(f))
+            # rows past the step this segment resumes from belong to a stretch that was lost (a kill after the
+            # last checkpoint): drop them
+            kept = [r for r in rows if int(r["timesteps"]) <= self.model.num_timesteps]
+            if len(kept) < len(rows):
+                with open(self.csv_path, "w", newline="") as f:
+                    writer = csv.DictWriter(f, fieldnames=list(self.FIELDS))
+                    writer.writeheader()
+                    writer.writerows({k: r[k] for k in self.FIELDS} for r in kept)
+            self.best = max([float(r["collected"]) for r in kept], default=-np.inf)
 
     def _on_step(self) -> bool:
-        if self.eval_freq <= 0 or self.n_calls % self.eval_freq != 0:
+        if self.eval_freq <= 0 or not crossed(self.model, self.eval_freq):
             return True
         self.validate()
         return True
@@ -188,7 +207,7 @@ class ValidationCallback(BaseCallback):
         improved = mean > self.best
         if improved:
             self.best = mean
-            if self.save_path:
+            if self.save_path:  # (after a lost stretch, a best model from it may stand until this one beats it)
                 path = os.path.join(self.save_path, "best_model.zip")
                 self.model.save(path + ".part")
                 os.replace(path + ".part", path)
@@ -209,3 +228,15 @@ class ValidationCallback(BaseCallback):
                   f"{self.config.max_steps} on {len(self.seeds)} validation worlds"
                   + (" (new best, saved best_model.zip)" if improved and self.save_path else f"; best {self.best:.1f}"))
         return mean
+
+
+class StopOnSignal(BaseCallback):
+    """Ends ``learn`` at the next vector step once ``stop.signum`` is set (maac_sb3.train.GracefulStop): the
+    update round in progress finishes, and the run is saved in a consistent state."""
+
+    def __init__(self, stop, verbose: int = 0):
+        super().__init__(verbose)
+        self.stop = stop
+
+    def _on_step(self) -> bool:
+        return self.stop.signum is None

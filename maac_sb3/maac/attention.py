@@ -32,6 +32,7 @@ def _forward_row(q, k, v, heads, scale, x, weights, raw, b):  # pragma: no cover
     n, _, hidden = q.shape
     d = hidden // heads
     zero = q.dtype.type(0.0)
+    lowest = q.dtype.type(-3.0e38)
     sq = 0.0
     wb = weights[b]
     rb = raw[b]
@@ -51,7 +52,7 @@ def _forward_row(q, k, v, heads, scale, x, weights, raw, b):  # pragma: no cover
                 rb[h, i, j] = acc
                 sq += acc * acc
         for h in range(heads):  # softmax over j != i of the scaled logits
-            top = -np.inf
+            top = lowest  # fastmath assumes no infinities: start from the lowest finite value
             for j in range(n):
                 if j != i and rb[h, i, j] * scale > top:
                     top = rb[h, i, j] * scale
@@ -201,8 +202,9 @@ def attention_torch(queries: th.Tensor, keys: th.Tensor, values: th.Tensor, head
 
 
 def fused_available(*tensors: th.Tensor) -> bool:
-    """The numba kernels serve CPU float32 and float64 tensors."""
-    return all(t.device.type == "cpu" and t.dtype in (th.float32, th.float64) for t in tensors)
+    """The numba kernels serve CPU tensors of one dtype, float32 or float64."""
+    return (all(t.device.type == "cpu" for t in tensors) and len({t.dtype for t in tensors}) == 1
+            and tensors[0].dtype in (th.float32, th.float64))
 
 
 def attention(queries: th.Tensor, keys: th.Tensor, values: th.Tensor, heads: int, self_mask_j: th.Tensor

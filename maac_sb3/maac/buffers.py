@@ -58,10 +58,11 @@ class MAACReplayBuffer(ReplayBuffer):
         super().add(obs, next_obs, action, reward, done, infos)
 
     # --- pickling (save_replay_buffer / load_replay_buffer): the filled rows only --------------------------
+    ROW_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts", "agent_rewards")
+
     def _row_arrays(self) -> list[str]:
-        """The per-row arrays: every ndarray attribute whose first axis is the buffer's rows."""
-        return [k for k, v in vars(self).items()
-                if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == self.buffer_size]
+        """The per-row arrays this buffer holds (next_observations is absent with optimize_memory_usage)."""
+        return [k for k in self.ROW_ARRAYS if isinstance(getattr(self, k, None), np.ndarray)]
 
     def __getstate__(self) -> dict:
         """A buffer that is not yet full pickles its filled rows only: a checkpoint at 100k transitions of a
@@ -70,7 +71,7 @@ class MAACReplayBuffer(ReplayBuffer):
         if not self.full:
             state["_capacity_rows"] = {k: state[k].shape for k in self._row_arrays()}
             for k in state["_capacity_rows"]:
-                state[k] = state[k][: self.pos].copy()
+                state[k] = state[k][: self.pos]  # a contiguous view: pickled without a copy
         return state
 
     def __setstate__(self, state: dict) -> None:

@@ -136,3 +136,19 @@ def test_the_test_world_drops_what_only_shapes_training():
 
     train = dict(n_resources=48, max_steps=100, r_dis=-0.5, hold_reward="holding", share_detections=True)
     assert test_world_kwargs(train) == dict(share_detections=True)
+
+
+def test_checkpoints_and_validations_keep_their_marks_after_a_resume_from_anywhere():
+    """A run stopped between two checkpoints resumes from that step; its next checkpoints and validations must
+    still land on the run's marks (multiples of save_freq x n_envs), not save_freq calls after the resume."""
+    from types import SimpleNamespace
+
+    from maac_sb3.common.callbacks import crossed
+
+    model = SimpleNamespace(n_envs=12, num_timesteps=0)
+    fired = []
+    for t in range(453_012, 720_000, 12):  # resumed at 453,012 (a stop), every=8333 calls: marks 99,996 x k
+        model.num_timesteps = t
+        if crossed(model, 8333):
+            fired.append(t)
+    assert fired == [499_980, 599_976, 699_972]

@@ -41,5 +41,6 @@ def test_maac_fused_attention_matches_torch(dtype, n, b, heads, d):
 
 def test_maac_attention_dispatch():
     q = th.zeros(3, 4, 8)
-    assert A.fused_available(q, q.double())
-    assert not A.fused_available(q, q.bfloat16())  # bf16 autocast takes the torch operators
+    assert A.fused_available(q, q) and A.fused_available(q.double(), q.double())
+    assert not A.fused_available(q, q.double())  # one dtype
+    assert not A.fused_available(q.bfloat16(), q.bfloat16())  # bf16 autocast takes the torch operators

@@ -165,7 +165,8 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
                 # the site: where it lay, and the other ground resources this agent senses from its new position
                 d_other = np.linalg.norm(res - pos[i], axis=1)
                 on_ground = (res[:, 0] < SENTINEL / 2) & (np.arange(M) != m)
-                s.site[b, i] = [res[m, 0], res[m, 1], 1.0, np.sum(on_ground & (d_other < cfg.sensing_radius_m))]
+                rich = min(int(np.sum(on_ground & (d_other < cfg.sensing_radius_m))), 20)
+                s.site[b, i] = [res[m, 0], res[m, 1], 1.0, rich]
                 s.held[b, i] = m
                 s.res_status[b, m] = 1
                 res[m] = SENTINEL
