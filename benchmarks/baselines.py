@@ -21,11 +21,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from throughput import machine as cpu_and_python  # benchmarks/ is on sys.path when run as a script
 
-from maac_sb3.common import config_for
 from maac_sb3.common.evaluation import mean_ci
+from maac_sb3.common.machine import machine_line
 from maac_sb3.scripted import CPFA, DDSA, run_episodes
+from mpe_foraging import config_for
 
 LAYOUTS = {"random": "ForagingRandom-v0", "semi_clustered": "ForagingSemiClustered-v0",
            "clustered": "ForagingClustered-v0"}
@@ -103,10 +103,11 @@ def ga_projection(quick: bool, full: bool, n_episodes: int):
                 projected_full=per_generation * gens, best=best, tuned=tuned)
 
 
-def machine() -> str:
+def machine_and_libraries() -> str:
+    """The shared machine line (maac_sb3.common.machine) plus what the scripted controllers run on."""
     import numba
 
-    return f"{cpu_and_python()}, no GPU; numpy {np.__version__}, numba {numba.__version__}"
+    return f"{machine_line()}, no GPU; numpy {np.__version__}, numba {numba.__version__}"
 
 
 def write(rows, speed, n_agents, ga, args, elapsed):
@@ -118,7 +119,7 @@ def write(rows, speed, n_agents, ga, args, elapsed):
     cmd = "python benchmarks/baselines.py" + (" --quick" if args.quick else "") + (" --full-ga" if args.full_ga else "")
     lines = [
         "# Scripted baselines: sanity and speed", "",
-        f"Written by `{cmd}` on {time.strftime('%Y-%m-%d')}: {machine()}; NUMBA_NUM_THREADS="
+        f"Written by `{cmd}` on {time.strftime('%Y-%m-%d')}: {machine_and_libraries()}; NUMBA_NUM_THREADS="
         f"{os.environ.get('NUMBA_NUM_THREADS', 'default')}; {elapsed:.0f} s in all. The machine is shared, "
         "so timings are indicative.", "",
         f"## Resources collected (mean +- 95 % CI over {rows[0]['n']} seeded episodes, the same layouts for "

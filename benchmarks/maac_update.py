@@ -6,7 +6,7 @@ One update round = sample a batch + critic update + policy updates + target upda
 6 agents, our observation (50 numbers), 5 actions, batch 1024, hidden 128, 4 heads. Rows, measured in the same
 run on the same buffer:
 
-* ``loop (reference semantics)``: tests/maac/loop_reference.py, the reference implementation's structure
+* ``loop (reference semantics)``: benchmarks/loop_reference.py, the reference implementation's structure
   (per-agent networks, Python loops over agents and heads, sequential per-agent policy steps), float32;
 * ``batched float32``: ``maac_sb3.MAAC.update_round`` (the default);
 * ``batched bf16 autocast``: the same under ``MAAC(bf16=True)`` (AMX matmuls), an option;
@@ -25,31 +25,19 @@ from __future__ import annotations
 
 import argparse
 import csv
-import platform
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch as th
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))  # tests.maac.loop_reference
+from maac_sb3.common.machine import bf16_hardware, cpu_name, load_average
 
+ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
 PAPER_TRANSITIONS = 35_000 * 100
 PAPER_ROUNDS = PAPER_TRANSITIONS * 4 // 100
-
-
-def cpu_name() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def fill_buffer(model, n_transitions: int, seed: int = 0) -> None:
@@ -69,16 +57,6 @@ def fill_buffer(model, n_transitions: int, seed: int = 0) -> None:
     r = buf.agent_rewards[:rows].astype(np.float64).reshape(-1, model.n_agents)
     buf._reward_sum, buf._reward_sq_sum = r.sum(0), np.square(r).sum(0)
     buf.pos, buf.full = rows % buf.buffer_size, rows == buf.buffer_size
-
-
-def bf16_hardware() -> str:
-    """Which bf16 matrix instructions the CPU has (without them torch emulates bf16 matmuls, slower than float32)."""
-    try:
-        flags = next(line for line in open("/proc/cpuinfo") if line.startswith("flags")).split()
-    except (OSError, StopIteration):
-        return "unknown"
-    found = [f for f in ("amx_bf16", "avx512_bf16") if f in flags]
-    return ", ".join(found) if found else "none (no amx_bf16 or avx512_bf16: bf16 matmuls are emulated)"
 
 
 def median_ms(fn, rounds: int, warmup: int = 3) -> tuple[float, float]:
@@ -150,9 +128,9 @@ def training_throughput(transitions: int, bf16: bool = False) -> dict:
 
 def learning_check(bf16: bool, seeds=(0, 1)) -> float:
     """Mean collected per 50-step episode on the small test world after 20k transitions (tests/maac)."""
+    from benchmarks.small_world import SMALL_ENV_ID, SMALL_WORLD, collected
     from maac_sb3 import MAAC
     from maac_sb3.common import ForagingVecEnv
-    from tests.maac.helpers import SMALL_ENV_ID, SMALL_WORLD, collected
     scores = []
     for seed in seeds:
         env = ForagingVecEnv(8, SMALL_ENV_ID, seed=seed, **SMALL_WORLD)
@@ -174,10 +152,8 @@ def main() -> None:
     if args.quick:
         args.rounds, args.buffer_size, args.train_transitions = 10, 100_000, 4_000
     th.set_num_threads(args.threads)
-    import os
-
-    load_before = tuple(round(x, 2) for x in os.getloadavg())
-    from tests.maac.loop_reference import LoopMAAC
+    load_before = load_average()
+    from benchmarks.loop_reference import LoopMAAC
 
     peak = matmul_peak_gflops()
     model = make_model(args.buffer_size)
@@ -261,7 +237,8 @@ def main() -> None:
     ]
     if learning:
         lines += ["", "## Does bf16 change learning?", "",
-                  "Small test world (tests/maac/helpers.py), 20,000 transitions, deterministic evaluation on 16 "
+                  "Small test world (benchmarks/small_world.py, the MAAC tests' world), 20,000 transitions, "
+                  "deterministic evaluation on 16 "
                   "seeds, mean of training seeds 0 and 1: resources collected per 50-step episode "
                   f"float32 **{learning[False]:.2f}**, bf16 **{learning[True]:.2f}**. bf16 stays off by default."]
     (RESULTS / "maac_update.md").write_text("\n".join(lines) + "\n")

@@ -25,18 +25,19 @@ import tempfile
 import time
 from pathlib import Path
 
+from maac_sb3.common.machine import cpu_name, load_average
+
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
 BEFORE = "9a17cce"  # the last commit before the fused attention core and keep_freed_memory
 
-# run inside a fresh interpreter with the checkout ROOT first on sys.path
+# run inside a fresh interpreter on the code of the checkout ``root`` (fresh_round sets cwd and PYTHONPATH)
 ROUND = r"""
 import sys, resource
 root, malloc = sys.argv[1], sys.argv[2] == "1"
-sys.path[:0] = [root, root + "/benchmarks", root + "/envs"]
 import torch as th
 th.set_num_threads(2)
-from maac_update import make_model, fill_buffer, median_ms
+from benchmarks.maac_update import make_model, fill_buffer, median_ms
 import maac_sb3
 assert maac_sb3.__file__.startswith(root), maac_sb3.__file__
 model = make_model(int(sys.argv[3]))
@@ -56,15 +57,20 @@ print(f"RESULT {med:.2f} {best:.2f} {faults:.1f}")
 
 
 def fresh_round(root: Path, malloc: bool, buffer: int, rounds: int) -> tuple[float, float, float]:
+    """One round's timing in a fresh interpreter on the code of checkout ``root``: run in ``root`` with it and its
+    envs/ first on PYTHONPATH, so its maac_sb3, mpe_foraging and benchmarks come before the installed ones (an
+    older checkout's benchmarks/ without __init__.py imports as a namespace package)."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(root), str(root / "envs")] + ([env["PYTHONPATH"]]
+                                                                           if env.get("PYTHONPATH") else []))
     out = subprocess.run([sys.executable, "-c", ROUND, str(root), "1" if malloc else "0", str(buffer), str(rounds)],
-                         capture_output=True, text=True, check=True).stdout
+                         capture_output=True, text=True, check=True, cwd=root, env=env).stdout
     line = next(x for x in out.splitlines() if x.startswith("RESULT"))
     med, best, faults = map(float, line.split()[1:])
     return med, best, faults
 
 
 def attention_rows(repeats: int = 30) -> list[tuple[str, float, float]]:
-    sys.path.insert(0, str(ROOT))
     import torch as th
 
     from maac_sb3.maac.attention import attention, attention_torch
@@ -106,7 +112,7 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=40)
     p.add_argument("--buffer-size", type=int, default=1_000_000)
     args = p.parse_args()
-    load = tuple(round(x, 2) for x in os.getloadavg())
+    load = load_average()
     att = attention_rows()
     faults = {m: fresh_round(ROOT, m, 100_000, args.rounds) for m in (False, True)}
     rounds: dict[str, list[tuple[float, float, float]]] = {"before": [], "after": []}
@@ -122,9 +128,6 @@ def main() -> None:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
     rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
                          text=True).stdout.strip()
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    from maac_update import cpu_name
-
     lines = ["# MAAC update round: the speed work, part by part", "",
              f"`python benchmarks/maac_update_parts.py --against {args.against}` at {rev} on {cpu_name()}, 2 torch "
              f"threads; load average before the run {load}.", "",

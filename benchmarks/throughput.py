@@ -17,13 +17,14 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import platform
 import statistics
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from maac_sb3.common.machine import machine_line
 
 RESULTS = Path(__file__).resolve().parent / "results"
 BATCHES = (1, 64, 1024, 4096)
@@ -141,18 +142,6 @@ def bench_vmas(batch, threads, args):
     return timed(step, batch, args.repeats, args.seconds)
 
 
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
-
-
 def versions() -> str:
     out = []
     for name in ("numpy", "numba", "gymnasium", "stable_baselines3", "mpe2", "vmas", "torch"):
@@ -216,7 +205,7 @@ def main() -> None:
     lines = [
         "# Throughput: env-steps/s (agent-steps/s = 6 x)",
         "",
-        f"Written by `{cmd}` on {time.strftime('%Y-%m-%d')}: {machine()}; {versions()}.",
+        f"Written by `{cmd}` on {time.strftime('%Y-%m-%d')}: {machine_line()}; {versions()}.",
         f"Median of {args.repeats} runs of ~{args.seconds} s each; 1-minute load average during the run "
         f"{min(r['loadavg_1min'] for r in rows):.2f}-{max(r['loadavg_1min'] for r in rows):.2f} "
         "(it includes this benchmark's own threads). The machine is shared: compare rows of one run, as ratios.",

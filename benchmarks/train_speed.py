@@ -19,17 +19,15 @@ from __future__ import annotations
 
 import argparse
 import csv
-import os
 import sys
 import time
 from pathlib import Path
 
 import torch as th
 
+from maac_sb3.common.machine import cpu_name, load_average
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "benchmarks"))
-from maac_update import cpu_name  # noqa: E402
 RESULTS = ROOT / "benchmarks" / "results"
 PAPER_TRANSITIONS = 3_500_000
 REFERENCE_ROUND_S = 0.190  # the unmodified reference AttentionSAC, 2 cores (docs/reference.md §1.7)
@@ -92,7 +90,7 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=2)
     args = p.parse_args()
     th.set_num_threads(args.threads)
-    load_before = os.getloadavg()
+    load_before = load_average()
     rows = []
     for rate in args.rates:
         for bf16 in (False, True) if args.bf16 else (False,):
@@ -102,7 +100,7 @@ def main() -> None:
                   f"({row['ms_per_round']} ms a round, {row['ms_per_vector_step']} ms a vector step of the rollouts, "
                   f"updates {100 * row['update_share']:.0f} % of the time) -> paper-scale run {row['paper_hours']} h "
                   f"(the reference's update rounds alone: {row['reference_update_hours']} h)", flush=True)
-    load_after = os.getloadavg()
+    load_after = load_average()
     RESULTS.mkdir(parents=True, exist_ok=True)
     with open(RESULTS / "train_speed.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -111,8 +109,8 @@ def main() -> None:
     command = "python benchmarks/train_speed.py " + " ".join(sys.argv[1:])
     lines = ["# MAAC training speed", "",
              f"`{command.strip()}` on {cpu_name()}, {args.threads} torch threads, torch {th.__version__}; load "
-             f"average (1, 5, 15 min) {tuple(round(x, 2) for x in load_before)} before, "
-             f"{tuple(round(x, 2) for x in load_after)} after (the benchmark itself adds about 2).", "",
+             f"average (1, 5, 15 min) {load_before} before, "
+             f"{load_after} after (the benchmark itself adds about 2).", "",
              f"`MAAC.learn` on `ForagingVecEnv(12, 'ForagingSemiClustered-v0', max_steps=100)`, the paper's "
              f"hyperparameters, {args.transitions:,} transitions timed after the first 1,200. The rollouts are "
              "`collect_rollouts` (the policies for 12 worlds, the world's step, the buffer's add, the callbacks); "

@@ -33,16 +33,13 @@ from __future__ import annotations
 import argparse
 import re
 import subprocess
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import common as C  # noqa: E402
-
-from maac_sb3.common.evaluation import test_world_kwargs  # noqa: E402
-from maac_sb3.common.seeds import VALIDATION_SEEDS  # noqa: E402
-from maac_sb3.evaluate import evaluate as evaluate_model, parse_env_kwargs  # noqa: E402
+from benchmarks.paper import common as C
+from maac_sb3.common.evaluation import test_world_kwargs
+from maac_sb3.common.seeds import VALIDATION_SEEDS
+from maac_sb3.evaluate import evaluate as evaluate_model, parse_env_kwargs
 
 BUDGET = 500_000
 GRID_BUDGET = 1_000_000  # 500k is too early to judge a training world

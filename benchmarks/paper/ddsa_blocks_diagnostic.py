@@ -9,17 +9,12 @@ reads the world's state here (the controller never does). Writes benchmarks/resu
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import common as C  # noqa: E402
-
-from maac_sb3.common import ForagingVecEnv  # noqa: E402
-from maac_sb3.common.evaluation import seed_worlds  # noqa: E402
-from maac_sb3.scripted import DDSA  # noqa: E402
+from benchmarks.paper import common as C
+from maac_sb3.common import ForagingVecEnv
+from maac_sb3.common.evaluation import seed_worlds
+from maac_sb3.scripted import DDSA
 
 
 def main() -> None:

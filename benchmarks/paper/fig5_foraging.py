@@ -7,11 +7,7 @@ MAAC trained on semi-clustered, CPFA tuned there by the GA, DDSA; writes benchma
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import common as C  # noqa: E402
+from benchmarks.paper import common as C
 
 MODELS = {"MAAC": "maac_semi", "MAAC sampled": "maac_semi" + C.SAMPLED, "CPFA": "cpfa_semi", "DDSA": "ddsa"}
 # the paper's colours

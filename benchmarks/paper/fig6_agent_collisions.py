@@ -8,13 +8,9 @@ MAAC below 100 in all three and fewer than DDSA. Writes benchmarks/results/paper
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import common as C  # noqa: E402
+from benchmarks.paper import common as C
 
 MAAC = {"random": "maac_random", "semi-clustered": "maac_semi", "clustered": "maac_clustered"}
 

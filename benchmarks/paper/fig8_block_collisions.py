@@ -8,11 +8,7 @@ than DDSA and 50.93 % fewer than CPFA. Writes benchmarks/results/paper/fig8.{csv
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import common as C  # noqa: E402
+from benchmarks.paper import common as C
 
 MODELS = {"DDSA": "ddsa", "CPFA": "cpfa_blocks", "MAAC": "maac_blocks", "MAAC sampled": "maac_blocks" + C.SAMPLED}
 # the paper's colours

@@ -8,11 +8,8 @@ Writes benchmarks/results/paper/headline.md; tests/test_results_docs.py checks t
 from __future__ import annotations
 
 import csv
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import common as C  # noqa: E402
+from benchmarks.paper import common as C
 
 CONTROLLERS = ("MAAC", "MAAC sampled", "CPFA", "DDSA")
 PAPER = {"MAAC": "133.58 (+9.1 % / -11.3 %)", "CPFA": "73.89 (-21.9 % / -30.7 %)"}

@@ -8,11 +8,7 @@ episodes) per run, and CPFA's GA best-so-far per trial.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import common as C  # noqa: E402
+from benchmarks.paper import common as C
 
 
 def run() -> str:

@@ -13,15 +13,11 @@ benchmarks/results/paper/<run>_checkpoints.{md,csv,png}.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import common as C  # noqa: E402
-
-from maac_sb3.evaluate import evaluate as evaluate_model  # noqa: E402
+from benchmarks.paper import common as C
+from maac_sb3.evaluate import evaluate as evaluate_model
 
 
 def main() -> None:

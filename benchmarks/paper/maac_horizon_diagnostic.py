@@ -16,20 +16,17 @@ benchmarks/results/paper/<out>.md and .csv.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import common as C  # noqa: E402
-
-from maac_sb3.common import ForagingVecEnv  # noqa: E402
-from maac_sb3.common.evaluation import seed_worlds  # noqa: E402
-from maac_sb3.scripted import DDSA  # noqa: E402
-from maac_sb3.evaluate import parse_env_kwargs  # noqa: E402
-from maac_sb3.zoo import load_for_predict  # noqa: E402
-from mpe_foraging import ObservationLayout  # noqa: E402
+from benchmarks.paper import common as C
+from maac_sb3.common import ForagingVecEnv
+from maac_sb3.common.evaluation import seed_worlds
+from maac_sb3.scripted import DDSA
+from maac_sb3.evaluate import parse_env_kwargs
+from maac_sb3.zoo import load_for_predict
+from mpe_foraging import ObservationLayout
 
 ENV_ID = "ForagingSemiClustered-v0"
 WINDOW = 100

@@ -14,19 +14,11 @@ are copied to benchmarks/paper/models/ with their manifests. Evaluation: 20 seed
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import common as C  # noqa: E402
-import fig5_foraging  # noqa: E402
-import fig6_agent_collisions  # noqa: E402
-import fig8_block_collisions  # noqa: E402
-import headline  # noqa: E402
-import learning_curves  # noqa: E402
-import maac_horizon_diagnostic  # noqa: E402
-import table2_robustness  # noqa: E402
+from benchmarks.paper import common as C
+from benchmarks.paper import (fig5_foraging, fig6_agent_collisions, fig8_block_collisions, headline, learning_curves,
+                              maac_horizon_diagnostic, table2_robustness)
 
 EXPERIMENTS = [("Experiment 1 (Fig. 5)", fig5_foraging), ("Experiment 2 (Table II)", table2_robustness),
                ("Experiment 3 (Fig. 6)", fig6_agent_collisions), ("Experiment 4 (Fig. 8)", fig8_block_collisions),

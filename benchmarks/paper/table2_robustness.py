@@ -8,13 +8,9 @@ semi-clustered, beside the paper's numbers. Writes benchmarks/results/paper/tabl
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import common as C  # noqa: E402
+from benchmarks.paper import common as C
 
 MODELS = {"MAAC": "maac_semi", "MAAC sampled": "maac_semi" + C.SAMPLED, "CPFA": "cpfa_semi", "DDSA": "ddsa"}
 PAPER = {"MAAC": {"random": 145.67, "semi-clustered": 133.58, "clustered": 118.5},

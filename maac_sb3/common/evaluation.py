@@ -8,13 +8,16 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mpe_foraging import ForagingConfig
 
 from .ceiling import ceiling
-from .vec_env import ForagingVecEnv
+
+if TYPE_CHECKING:  # the VecEnv brings SB3 and torch: run_episodes imports it when it makes one
+    from .vec_env import ForagingVecEnv
 
 
 # what a model carries from its training world into its test world: the robots and what they sense and observe
@@ -89,7 +92,11 @@ def run_episodes(model, seeds: Sequence[int], state=None, env=None, config: Fora
     n = seeds.size
     if config is None:
         config = getattr(env, "config", None) or model.config
-    venv = env if env is not None else ForagingVecEnv(n, config=config)
+    venv = env
+    if venv is None:
+        from .vec_env import ForagingVecEnv
+
+        venv = ForagingVecEnv(n, config=config)
     seed_worlds(venv, seeds)
     obs = venv.reset()
     interval, n_ck = config.metrics_interval, config.n_checkpoints

@@ -13,47 +13,17 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from mpe_foraging import ENV_IDS, ForagingConfig, ForagingWorld, make_config
+from mpe_foraging import ForagingConfig, ForagingWorld
 from mpe_foraging.core import world_info
 from mpe_foraging.gym_env import action_space, check_render_mode, draw_layout_seed, observation_space
+from mpe_foraging.lookup import config_for, world_of, world_record
 from mpe_foraging.rendering import render_rgb
 
-
-def config_for(env_id: str | None = None, **kwargs) -> ForagingConfig:
-    """The config an env id plus kwargs describe (``mpe_foraging:`` prefixes are accepted)."""
-    if env_id is None:
-        return make_config(**kwargs)
-    name = env_id.split(":", 1)[-1]
-    if name not in ENV_IDS:
-        raise gym.error.NameNotFound(f"unknown env id {env_id!r}; valid ids: {', '.join(ENV_IDS)}")
-    return make_config(**{**ENV_IDS[name], **kwargs})
-
-
-def world_of(env) -> ForagingConfig | None:
-    """The world config behind ``env`` (a ForagingVecEnv, possibly VecEnv-wrapped, or a foraging gymnasium env),
-    or None for another env. Only the public configuration is read, never the world's state."""
-    config = getattr(env, "config", None)
-    if config is None and hasattr(env, "get_attr"):  # an SB3 VecEnvWrapper forwards attributes
-        try:
-            config = env.get_attr("config", indices=[0])[0]
-        except AttributeError:
-            config = None
-    if config is None and hasattr(env, "unwrapped"):  # a gymnasium wrapper
-        config = getattr(env.unwrapped, "config", None)
-    return config if isinstance(config, ForagingConfig) else None
-
-
-def world_record(config: ForagingConfig | None) -> dict | None:
-    """Every field of a world config as JSON-able values (what a model and a run's manifest record)."""
-    import dataclasses
-    import json
-
-    return None if config is None else json.loads(json.dumps(dataclasses.asdict(config)))
+__all__ = ["ForagingVecEnv", "config_for", "world_of", "world_record"]  # the lookups live in mpe_foraging.lookup
 
 
 class ForagingVecEnv(VecEnv):

@@ -20,10 +20,10 @@ from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 
 from maac_sb3.common.contract import EnvContractError, check_spaces
 from maac_sb3.common.perf import flush_denormals, keep_freed_memory
-from maac_sb3.common.vec_env import world_of, world_record
 from maac_sb3.maac.buffers import MAACReplayBuffer, MAACReplayBufferSamples
 from maac_sb3.maac.policies import (BatchMoments, MAACPolicy, PolicySample, actor_parameters_per_agent_clip,
                                     attention_entropy, batch_moments, sample_actions)
+from mpe_foraging.lookup import world_of, world_record
 
 SelfMAAC = TypeVar("SelfMAAC", bound="MAAC")
 

@@ -1,4 +1,8 @@
-"""Scripted swarm foragers as SB3-style models: CPFA (with its optuna GA) and DDSA."""
+"""Scripted swarm foragers as SB3-style models: CPFA (with its optuna GA) and DDSA.
+
+numpy only at import: the GA (:mod:`maac_sb3.scripted.tuning`, optuna) loads when ``CPFA.learn`` runs, and SB3
+(torch) when ``learn`` or an evaluation builds a ForagingVecEnv, or a logger is asked for.
+"""
 
 from .base import ParameterError, ScriptedController, ScriptedModelError
 from .cpfa import CPFA, PRESETS, CPFAParams, poisson_cdf

@@ -19,9 +19,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from mpe_foraging import ConfigError, ForagingConfig, ObservationLayout
-
-from ..common.vec_env import config_for, world_of
+from mpe_foraging import ConfigError, ForagingConfig, ObservationLayout, config_for, world_of
 
 #: written into every saved model; ``load`` refuses files of a newer format
 FORMAT_NAME = "maac_sb3.scripted"

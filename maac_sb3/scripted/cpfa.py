@@ -26,7 +26,6 @@ import math
 from dataclasses import dataclass, fields
 
 import numpy as np
-from optuna.trial import TrialState
 
 from .base import (WALL_TURN_RAD, ParameterError, ScriptedController, check_range, distance, drive_to,
                    heading_vector, in_range)
@@ -105,6 +104,36 @@ PRESETS = {
 }
 #: the iAnt-ARGoS set evolved for each of our layouts
 LAYOUT_PRESETS = {"random": "iant_random", "clustered": "iant_clustered", "semi_clustered": "iant_power_law"}
+
+
+@dataclass(frozen=True)
+class GAConfig:
+    """The GA's knobs, validated (defaults: HM15's operators, CPFA-ARGoS's population of 50).
+
+    The search itself, and optuna, are in :mod:`maac_sb3.scripted.tuning`, which ``CPFA.learn`` loads.
+    """
+
+    population_size: int = 50
+    n_eval_episodes: int = 8  # HM15: 8 evaluations per individual per generation
+    crossover_prob: float = 1.0  # HM15: uniform crossover at rate 1.0
+    mutation_prob: float = 0.1  # HM15: each gene mutates with probability 0.1
+    swapping_prob: float = 0.5  # uniform crossover: each gene from either parent with probability 1/2
+    trials_per_batch: int | None = None  # trials evaluated together; None: one population
+
+    def __post_init__(self) -> None:
+        for name, low in (("population_size", 2), ("n_eval_episodes", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= 100_000:
+                raise ParameterError(f"CPFA.{name}={value!r} is not allowed: an integer in [{low}, 100000]")
+        for name in ("crossover_prob", "mutation_prob", "swapping_prob"):
+            check_range("CPFA", name, getattr(self, name), 0.0, 1.0, "probability")
+        b = self.trials_per_batch
+        if b is not None and (isinstance(b, bool) or not isinstance(b, (int, np.integer)) or b < 1):
+            raise ParameterError(f"CPFA.trials_per_batch={b!r} is not allowed: None or an integer >= 1")
+
+    @property
+    def batch(self) -> int:
+        return self.trials_per_batch or self.population_size
 
 
 def poisson_cdf(k, lam) -> np.ndarray:
@@ -227,8 +256,6 @@ class CPFA(ScriptedController):
         self.arrive_m = check_range("CPFA", "arrive_m", arrive_m, 1e-4, 1.0, "m")
         self.density_radius_m = check_range("CPFA", "density_radius_m", density_radius_m, 0.0,
                                             self.config.sensing_radius_m, "m; within the sensing radius")
-        from .tuning import GAConfig  # the GA's knobs are validated where they are used
-
         self.ga = GAConfig(population_size=population_size, n_eval_episodes=n_eval_episodes,
                            crossover_prob=crossover_prob, mutation_prob=mutation_prob, swapping_prob=swapping_prob,
                            trials_per_batch=trials_per_batch)
@@ -394,13 +421,9 @@ class CPFA(ScriptedController):
         Calling ``learn`` again on the same ``storage`` and ``study_name`` resumes or joins that study.
         ``callback``, ``log_interval`` and ``reset_num_timesteps`` are accepted for SB3 compatibility.
         """
-        from .tuning import n_trials_for, tune
+        from .tuning import fit  # the GA and optuna load here, not with the controller
 
-        n_trials = n_trials_for(self, total_timesteps)
-        self.study = tune(self, n_trials, tb_log_name=tb_log_name, progress_bar=progress_bar)
-        self.params = CPFAParams.from_dict(self.study.best_trial.params)
-        complete = len(self.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
-        self.num_timesteps = complete * self.ga.n_eval_episodes * self.config.max_steps
+        fit(self, total_timesteps, tb_log_name=tb_log_name, progress_bar=progress_bar)
         return self
 
     def _data(self) -> dict:

@@ -26,7 +26,6 @@ import os
 import socket
 import time
 import uuid
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -36,41 +35,15 @@ from optuna.samplers import NSGAIISampler
 from optuna.samplers.nsgaii import UniformCrossover
 from optuna.trial import TrialState
 
-from .base import ParameterError, check_range
-from .cpfa import BOUNDS, CPFA, CPFAParams
+from mpe_foraging import config_for
+
+from .cpfa import BOUNDS, CPFA, CPFAParams, GAConfig  # noqa: F401  (GAConfig lives beside CPFA, optuna-free)
 from ..common.evaluation import run_episodes
 
 WORKER_ATTR, HEARTBEAT_ATTR = "worker", "heartbeat"
 CLAIM_GRACE_S = 20.0  # a RUNNING trial without a worker label older than this is an orphan
 POLL_S = 2.0  # how often a worker that waits for the others' trials looks again
 DISTRIBUTIONS = {name: FloatDistribution(low, high) for name, (low, high, _) in BOUNDS.items()}
-
-
-@dataclass(frozen=True)
-class GAConfig:
-    """The GA's knobs, validated (defaults: HM15's operators, CPFA-ARGoS's population of 50)."""
-
-    population_size: int = 50
-    n_eval_episodes: int = 8  # HM15: 8 evaluations per individual per generation
-    crossover_prob: float = 1.0  # HM15: uniform crossover at rate 1.0
-    mutation_prob: float = 0.1  # HM15: each gene mutates with probability 0.1
-    swapping_prob: float = 0.5  # uniform crossover: each gene from either parent with probability 1/2
-    trials_per_batch: int | None = None  # trials evaluated together; None: one population
-
-    def __post_init__(self) -> None:
-        for name, low in (("population_size", 2), ("n_eval_episodes", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= 100_000:
-                raise ParameterError(f"CPFA.{name}={value!r} is not allowed: an integer in [{low}, 100000]")
-        for name in ("crossover_prob", "mutation_prob", "swapping_prob"):
-            check_range("CPFA", name, getattr(self, name), 0.0, 1.0, "probability")
-        b = self.trials_per_batch
-        if b is not None and (isinstance(b, bool) or not isinstance(b, (int, np.integer)) or b < 1):
-            raise ParameterError(f"CPFA.trials_per_batch={b!r} is not allowed: None or an integer >= 1")
-
-    @property
-    def batch(self) -> int:
-        return self.trials_per_batch or self.population_size
 
 
 def reference_initial_draws(rng: np.random.Generator, n: int) -> list[dict]:
@@ -337,6 +310,17 @@ def n_trials_for(model: CPFA, total_timesteps: int) -> int:
     return max(1, math.ceil(int(total_timesteps) / per_trial))
 
 
+def fit(model: CPFA, total_timesteps: int, tb_log_name: str = "CPFA", progress_bar: bool = False) -> optuna.Study:
+    """``CPFA.learn``: tune for the trials ``total_timesteps`` buy; the best trial's parameters become the model's,
+    its ``num_timesteps`` the env steps of the study's COMPLETE trials. Returns the study (also ``model.study``)."""
+    model.study = tune(model, n_trials_for(model, total_timesteps), tb_log_name=tb_log_name,
+                       progress_bar=progress_bar)
+    model.params = CPFAParams.from_dict(model.study.best_trial.params)
+    complete = len(model.study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+    model.num_timesteps = complete * model.ga.n_eval_episodes * model.config.max_steps
+    return model.study
+
+
 def main(argv=None) -> None:
     """One GA worker: ``python -m maac_sb3.scripted.tuning --storage ga.log --n-trials 1000``."""
     p = argparse.ArgumentParser(description=main.__doc__)
@@ -354,8 +338,6 @@ def main(argv=None) -> None:
     p.add_argument("--save", default=None, help="write the best model here (zip)")
     p.add_argument("-v", "--verbose", type=int, default=1)
     a = p.parse_args(argv)
-    from ..common.vec_env import config_for
-
     config = config_for(a.env, action_mode="velocity", max_steps=a.max_steps)
     model = CPFA(config, population_size=a.population, n_eval_episodes=a.episodes, storage=a.storage,
                  study_name=a.study_name, trials_per_batch=a.batch, seed=a.seed,

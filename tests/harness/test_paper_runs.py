@@ -7,8 +7,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks" / "paper"))
-import common as C  # noqa: E402
+from benchmarks.paper import common as C
 
 
 @pytest.fixture
@@ -73,7 +72,7 @@ def test_sampled_entries_name_the_same_model():
 def test_ablations_keep_the_rows_whose_checkpoints_are_gone(tmp_path, monkeypatch):
     """Run folders are git-ignored: an ablation measured earlier keeps its committed row, marked, instead of
     turning into "not trained" when its checkpoint is not on this disk."""
-    import ablations as A
+    from benchmarks.paper import ablations as A
 
     monkeypatch.setattr(C, "RESULTS", tmp_path)
     monkeypatch.setattr(A, "snapshots_dir", lambda: tmp_path / "models")
@@ -97,7 +96,7 @@ def test_ablations_keep_the_rows_whose_checkpoints_are_gone(tmp_path, monkeypatc
 
 
 def test_ablation_grid_keeps_measured_rows_and_reports_best_on_validation(tmp_path, monkeypatch):
-    import ablations as A
+    from benchmarks.paper import ablations as A
 
     monkeypatch.setattr(C, "RESULTS", tmp_path)
     monkeypatch.setattr(A, "snapshots_dir", lambda: tmp_path / "models")

@@ -2,12 +2,10 @@
 
 import numpy as np
 
+from benchmarks.small_world import SMALL_ENV_ID, SMALL_WORLD, collected  # noqa: F401  (the tests' small world)
 from maac_sb3 import MAAC
 from maac_sb3.common import ForagingVecEnv
 
-# 3 agents, 40 resources in a 3 m x 3 m arena, 50-step episodes: cheap, and learnable in a minute
-SMALL_WORLD = dict(n_agents=3, n_resources=40, arena_half_size_m=1.5, layout="random", max_steps=50)
-SMALL_ENV_ID = "ForagingRandom-v0"
 # update every vector step on small batches: many rounds for little data
 FAST_UPDATES = dict(buffer_size=20_000, batch_size=64, learning_starts=64, steps_per_update=None, gradient_steps=1,
                     train_freq=1, tau=0.01)
@@ -32,17 +30,3 @@ def fill_buffer(model: MAAC, steps: int = 40) -> None:
         next_obs, rewards, dones, infos = env.step(actions)
         model.replay_buffer.add(obs, next_obs, actions, rewards, dones, infos)
         obs = next_obs
-
-
-def collected(policy, seeds, n_steps: int = 50, **world) -> np.ndarray:
-    """Resources collected per episode by ``policy(obs) -> actions`` on the small world, one env per seed."""
-    env = ForagingVecEnv(len(seeds), SMALL_ENV_ID, **{**SMALL_WORLD, "max_steps": n_steps, **world})
-    env.seed(int(seeds[0]))
-    obs = env.reset()
-    out = np.full(len(seeds), np.nan)
-    for _ in range(n_steps):
-        obs, _, dones, infos = env.step(policy(obs))
-        for i in np.flatnonzero(dones):
-            if np.isnan(out[i]):
-                out[i] = infos[i]["collected"]
-    return out

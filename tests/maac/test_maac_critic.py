@@ -8,8 +8,8 @@ import pytest
 import torch as th
 import torch.nn.functional as F
 
+from benchmarks.loop_reference import LoopAttentionCritic, LoopPolicy, batched_grads_as_loop, copy_from_batched
 from maac_sb3.maac.policies import AttentionCritic, MAACActor
-from tests.maac.loop_reference import LoopAttentionCritic, LoopPolicy, batched_grads_as_loop, copy_from_batched
 
 N, B, D, A = 4, 64, 7, 3
 

@@ -3,8 +3,9 @@
 Lists of per-agent ``nn.Sequential`` networks, one ``ModuleList`` per attention head, Python loops over agents
 and heads, one Adam per policy, sequential per-agent policy updates. It exists to pin the batched
 ``maac_sb3.maac`` networks to the reference's semantics (tests/maac/test_maac_critic.py) and as the
-reference-speed baseline of benchmarks/maac_update.py. ``copy_from_batched`` loads the batched weights so both
-compute on the same parameters.
+reference-speed baseline of benchmarks/maac_update.py (so it lives here, where the tests import it from:
+``from benchmarks.loop_reference import ...``). ``copy_from_batched`` loads the batched weights so both compute on
+the same parameters.
 """
 
 from __future__ import annotations

@@ -1,0 +1,58 @@
+"""What a measurement depends on, described once: a run's manifest and every benchmark's results use this.
+
+:func:`machine` is the record (CPU, cores, torch, its threads, CUDA, Python); :func:`machine_line` its one-line
+form; :func:`load_average` and :func:`bf16_hardware` the extras some benchmarks print beside it. torch is
+imported only when the record asks for it.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+from typing import Any
+
+
+def cpu_name() -> str:
+    """The CPU's model name from /proc/cpuinfo, else what ``platform`` knows, else ``"unknown"``."""
+    cpu = platform.processor() or platform.machine() or "unknown"
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        return cpu
+
+
+def machine(torch: bool = True) -> dict[str, Any]:
+    """What a run's numbers depend on: ``cpu``, ``cores``, ``torch``, ``torch_threads``, ``cuda``, ``python``.
+
+    :param torch: False leaves out the torch fields (and does not import torch).
+    """
+    out: dict[str, Any] = {"cpu": cpu_name(), "cores": os.cpu_count()}
+    if torch:
+        import torch as th
+
+        out.update(torch=th.__version__, torch_threads=th.get_num_threads(), cuda=th.cuda.is_available())
+    out["python"] = platform.python_version()
+    return out
+
+
+def machine_line() -> str:
+    """``"<cpu>, <cores> cores, Python <version>"``: the machine in a results file's header."""
+    m = machine(torch=False)
+    return f"{m['cpu']}, {m['cores']} cores, Python {m['python']}"
+
+
+def load_average() -> tuple[float, float, float]:
+    """The 1, 5 and 15 minute load averages, rounded to 2 decimals (the machine is shared: say how busy)."""
+    return tuple(round(x, 2) for x in os.getloadavg())
+
+
+def bf16_hardware() -> str:
+    """Which bf16 matrix instructions the CPU has (without them torch emulates bf16 matmuls, slower than float32)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = next(line for line in f if line.startswith("flags")).split()
+    except (OSError, StopIteration):
+        return "unknown"
+    found = [f for f in ("amx_bf16", "avx512_bf16") if f in flags]
+    return ", ".join(found) if found else "none (no amx_bf16 or avx512_bf16: bf16 matmuls are emulated)"
