@@ -18,8 +18,10 @@ import argparse
 import csv
 import json
 import os
+import re
 import sys
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -27,7 +29,7 @@ from maac_sb3.common.evaluation import EpisodeResults, mean_ci, run_episodes
 from maac_sb3.common.seeds import TEST_SEED
 from maac_sb3.common.vec_env import ForagingVecEnv, config_for
 from maac_sb3.zoo import (ALGORITHMS, HarnessError, check_env_id, check_model_fits, evaluation_env_kwargs,
-                          find_model, load_for_predict, user_errors)
+                          find_model, load_for_predict, trained_world, user_errors)
 
 DEFAULT_SEED = TEST_SEED  # the test worlds (maac_sb3/common/seeds.py): comparable with the published tables
 
@@ -57,6 +59,11 @@ def evaluate(algo: str, model_path: str, run_dir: str | None, env_id: str, episo
     observe is kept, its resource count, episode length and reward are not), then ``env_kwargs``, then
     ``max_steps``."""
     kwargs = evaluation_env_kwargs(algo, run_dir, env_id, env_kwargs, max_steps, model_path)
+    world = config_for(env_id, **kwargs)
+    if world.n_checkpoints == 0:
+        raise HarnessError(f"--max-steps {max_steps} is shorter than the world's metrics_interval "
+                           f"({world.metrics_interval}), the steps between the table's rows: give at least that, or "
+                           "--env-kwargs metrics_interval:N")
     model = load_for_predict(algo, model_path)
     env = ForagingVecEnv(episodes, env_id, **kwargs)
     check_model_fits(algo, model, env)
@@ -148,16 +155,89 @@ def write_results(out_dir: str, stem: str, results: dict[str, EpisodeResults], m
     return csv_path, json_path
 
 
+MODES = {"argmax": True, "sampled": False}  # a model's action mode: deterministic or not
+
+
+@dataclass
+class ModelSpec:
+    """One model of an evaluation: where it is, and how it acts."""
+
+    algo: str
+    folder: str | None = None  # a log folder in the zoo's layout ...
+    exp_id: int = 0
+    path: str | None = None  # ... or a model file
+    mode: str | None = None  # "argmax" | "sampled"; None: the --stochastic flag decides
+    label: str | None = None
+
+    def name(self) -> str:
+        """The model's column in the table: its label, else the algorithm (and the mode when the spec set one)."""
+        return self.label or (self.algo if self.mode is None else f"{self.algo} {self.mode}")
+
+    def tag(self, mode: str) -> str:
+        """The model's part of a results file name: always its algorithm and mode, and its label."""
+        tag = self.label or self.algo
+        if self.algo not in tag.lower():
+            tag = f"{self.algo}-{tag}"
+        return tag if mode in tag.lower() else f"{tag}-{mode}"
+
+
+def parse_spec(spec: str, folder: str) -> ModelSpec:
+    """``[LABEL=]ALGO[:FOLDER|:FILE.zip][:EXP_ID][:argmax|:sampled]`` (``--compare``)."""
+    label, sep, rest = spec.partition("=")
+    if not sep:
+        label, rest = None, spec
+    parts = rest.split(":")
+    if parts[0] not in ALGORITHMS:
+        raise HarnessError(f"--compare {spec}: {parts[0] or '(nothing)'} is not one of ours; valid: "
+                           f"{', '.join(ALGORITHMS)} (a spec is [LABEL=]ALGO[:FOLDER|:FILE.zip][:EXP_ID]"
+                           "[:argmax|:sampled])")
+    out = ModelSpec(parts[0], folder=folder, label=label or None)
+    for part in parts[1:]:
+        if part in MODES:
+            out.mode = part
+        elif part.isdigit():
+            out.exp_id = int(part)
+        elif part.endswith(".zip") or os.path.isfile(part):
+            out.path, out.folder = part, None
+        elif part:
+            out.folder = part
+    return out
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._+-]+", "-", text).strip("-")
+
+
+def output_stem(tags: list[str], env_id: str, max_steps: int, env_kwargs: dict, seeds: np.ndarray) -> str:
+    """A results file name that says what was evaluated: each model's algorithm and action mode (and label), the
+    world (env id, episode length, overrides) and the seeds, so two evaluations never share a file."""
+    world = [env_id, f"{max_steps}steps", *(f"{k}{v}" for k, v in sorted(env_kwargs.items()))]
+    return _slug("evaluation_" + "_".join([*tags, *world, f"seeds{seeds[0]}-{seeds[-1]}"]))
+
+
+def world_change(trained: dict | None, evaluated) -> str:
+    """How the world a model is evaluated in differs from the one it trained in, in words."""
+    import dataclasses
+
+    if not trained:
+        return "its training world is not recorded"
+    now = json.loads(json.dumps(dataclasses.asdict(evaluated)))
+    keys = [k for k in now if k in trained and trained[k] != now[k] and k != "action_mode"]
+    if not keys:
+        return "the world it trained in"
+    return "another world than it trained in: " + ", ".join(f"{k} {trained[k]!r} -> {now[k]!r}" for k in keys)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m maac_sb3.evaluate", description=__doc__.split("\n")[0])
     p.add_argument("--algo", choices=ALGORITHMS, help="the algorithm of the model to evaluate")
-    p.add_argument("--compare", nargs="+", metavar="ALGO[:FOLDER[:EXP_ID]]",
+    p.add_argument("--compare", nargs="+", metavar="[LABEL=]ALGO[:FOLDER|:FILE.zip][:EXP_ID][:argmax|:sampled]",
                    help="evaluate several models on the same seeds, side by side")
     p.add_argument("-f", "--folder", default="logs", help="log folder (rl_zoo3 layout), default logs")
     p.add_argument("--env", default="ForagingSemiClustered-v0", help="env id")
     p.add_argument("--exp-id", type=int, default=0, help="run id (default 0: the latest)")
     p.add_argument("--model", help="path of a model .zip instead of the log folder's")
-    p.add_argument("--load-best", action="store_true", help="the run's best_model.zip (EvalCallback)")
+    p.add_argument("--load-best", action="store_true", help="the run's best_model.zip (validation)")
     p.add_argument("--load-checkpoint", help="the run's rl_model_<N>_steps.zip")
     p.add_argument("--load-last-checkpoint", action="store_true", help="the run's newest checkpoint")
     p.add_argument("--episodes", type=int, default=10, help="seeded episodes (default 10)")
@@ -165,7 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"first world seed (default {DEFAULT_SEED})")
     p.add_argument("--env-kwargs", nargs="+", metavar="KEY:VALUE", help="world overrides, e.g. n_blocks:12")
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of the argmax")
-    p.add_argument("--output", help="folder for the CSV and JSON (default: the run folder)")
+    p.add_argument("--output", help="folder for the CSV and JSON (default: <folder>/eval)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -179,47 +259,48 @@ def main(argv: list[str] | None = None) -> dict[str, EpisodeResults]:
         if args.episodes < 1 or args.max_steps < 1:
             raise HarnessError(f"--episodes {args.episodes} / --max-steps {args.max_steps}: both must be >= 1")
         if args.compare:
-            specs = []
-            for spec in args.compare:
-                parts = spec.split(":")
-                if parts[0] not in ALGORITHMS:
-                    raise HarnessError(f"--compare {spec}: {parts[0]} is not one of ours; valid: "
-                                       f"{', '.join(ALGORITHMS)}")
-                specs.append((parts[0], parts[1] if len(parts) > 1 and parts[1] else args.folder,
-                              int(parts[2]) if len(parts) > 2 else 0))
+            if args.model is not None:
+                raise HarnessError("--model is for one model; with --compare give each file in its spec, e.g. "
+                                   "--compare maac:path/to/maac.zip:argmax ddsa:path/to/ddsa.zip")
+            specs = [parse_spec(spec, args.folder) for spec in args.compare]
         elif args.algo:
-            specs = [(args.algo, args.folder, args.exp_id)]
+            specs = [ModelSpec(args.algo, folder=args.folder, exp_id=args.exp_id, path=args.model)]
         else:
             raise HarnessError("give --algo ALGO (one model) or --compare ALGO ... (several)")
         env_kwargs = parse_env_kwargs(args.env_kwargs)
-        results, sources, run_dir = {}, {}, None
-        for algo, folder, exp_id in specs:
-            path, run_dir = find_model(algo, folder, env_id, exp_id, args.load_best, args.load_checkpoint,
-                                       args.load_last_checkpoint, args.model if not args.compare else None)
-            name, k = algo, 1
-            while name in results:  # the same algorithm twice: label by folder and run, then a counter
+        results, sources, tags = {}, {}, []
+        for spec in specs:
+            path, run_dir = find_model(spec.algo, spec.folder or args.folder, env_id, spec.exp_id, args.load_best,
+                                       args.load_checkpoint, args.load_last_checkpoint, spec.path)
+            mode = spec.mode or ("sampled" if args.stochastic else "argmax")
+            name, k = spec.name(), 1
+            while name in results:  # the same label twice: a counter
                 k += 1
-                name = f"{algo}:{folder}:{exp_id}" if k == 2 else f"{algo}:{folder}:{exp_id}#{k}"
+                name = f"{spec.name()} #{k}"
             t = time.perf_counter()
-            results[name] = evaluate(algo, path, run_dir, env_id, args.episodes, args.max_steps, args.seed,
-                                     env_kwargs, not args.stochastic, progress=not args.no_progress)
-            world = config_for(env_id, **evaluation_env_kwargs(algo, run_dir, env_id, env_kwargs, args.max_steps,
-                                                               path))
-            sources[name] = {"model": path, "seconds": round(time.perf_counter() - t, 2),
-                             "world": f"{world.n_resources} resources, {world.max_steps} steps"}
+            results[name] = evaluate(spec.algo, path, run_dir, env_id, args.episodes, args.max_steps, args.seed,
+                                     env_kwargs, MODES[mode], progress=not args.no_progress)
+            kwargs = evaluation_env_kwargs(spec.algo, run_dir, env_id, env_kwargs, args.max_steps, path)
+            world = config_for(env_id, **kwargs)
+            trained = trained_world(run_dir, env_id, path)
+            sources[name] = {"algo": spec.algo, "model": path, "mode": mode,
+                             "seconds": round(time.perf_counter() - t, 2),
+                             "world": f"{world.n_resources} resources, {world.max_steps} steps",
+                             "env_kwargs": kwargs, "trained_in": world_change(trained, world)}
+            tags.append(spec.tag(mode))
+        seeds = args.seed + np.arange(args.episodes)
+        out_dir = args.output or os.path.join(args.folder, "eval")
+        stem = output_stem(tags, env_id, args.max_steps, env_kwargs, seeds)
+        meta = dict(env=env_id, episodes=args.episodes, max_steps=args.max_steps, seeds=seeds.tolist(),
+                    env_kwargs=env_kwargs, models=sources,
+                    command="python -m maac_sb3.evaluate " + " ".join(sys.argv[1:] if argv is None else argv))
+        for name, src in sources.items():  # the header: which world, and whether it is the training world
+            print(f"{name} ({src['mode']}, {src['model']}): evaluated in {src['world']}, {src['trained_in']}")
+        print()
+        print(format_table(results, env_id, seeds))
+        csv_path, json_path = write_results(out_dir, stem, results, meta)
     except user_errors() as err:
         raise SystemExit(f"maac_sb3.evaluate: error: {err}") from None
-    seeds = args.seed + np.arange(args.episodes)
-    print(format_table(results, env_id, seeds))
-    print("\nWorld: " + "; ".join(f"{n}: {src['world']}" for n, src in sources.items())
-          + " (a model trained on fewer resources or shorter episodes is tested in the env id's world; "
-            "--env-kwargs changes it)")
-    out_dir = args.output or (os.path.join(args.folder, "comparisons") if args.compare else run_dir)
-    stem = f"evaluation_{'_'.join(results) + '_' if args.compare else ''}{env_id}_{args.episodes}ep_seed{args.seed}"
-    meta = dict(env=env_id, episodes=args.episodes, max_steps=args.max_steps, seeds=seeds.tolist(),
-                deterministic=not args.stochastic, env_kwargs=env_kwargs, models=sources,
-                command="python -m maac_sb3.evaluate " + " ".join(sys.argv[1:] if argv is None else argv))
-    csv_path, json_path = write_results(out_dir, stem, results, meta)
     print(f"\nwrote {csv_path} and {json_path}")
     return results
 

@@ -20,24 +20,46 @@ what this budget gives. benchmarks/paper/ holds the paper-scale runs.
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import shlex
 import subprocess
 import sys
 import time
 
 
-def step(title: str, args: list[str]) -> None:
+PROGRESS = re.compile(r"\|\s+(fps|total_timesteps)\s+\|\s+(\d+)")
+
+
+def step(title: str, args: list[str], budget: int | None = None) -> str:
+    """Run one CLI, showing its progress as it goes: one line per SB3 log table (transitions so far, of the budget,
+    and their rate), the validations and the GA's generations; returns its whole output."""
     command = ["python", "-m", *args]
     print(f"\n== {title}\n$ {shlex.join(command)}", flush=True)
     t = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                          text=True)
+    proc = subprocess.Popen([sys.executable, "-m", *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, bufsize=1, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    lines, fps, shown = [], None, None
+    for line in proc.stdout:
+        lines.append(line.rstrip("\n"))
+        m = PROGRESS.search(line)
+        if m and m.group(1) == "fps":
+            fps = int(m.group(2))
+        elif m and int(m.group(2)) != shown:  # SB3 may log the same step more than once
+            shown = int(m.group(2))
+            of = f" of {budget:,}" if budget else ""
+            rate = f" ({fps:,}/s)" if fps else ""
+            print(f"  {shown:,}{of} transitions{rate}, {time.perf_counter() - t:.0f} s", flush=True)
+        elif line.startswith(("Validation at", "CPFA GA")):
+            print("  " + line.strip(), flush=True)
+    proc.wait()
+    out = "\n".join(lines)
     if proc.returncode != 0:
-        print(proc.stdout[-4000:])
+        print(out[-4000:])
         raise SystemExit(f"maac_sb3.quickstart: `{shlex.join(command)}` failed with exit code {proc.returncode}")
-    tail = [line for line in proc.stdout.splitlines() if line.startswith(("Saving to", "wrote", "Log path"))]
+    tail = [line for line in lines if line.startswith(("Saving to", "wrote", "Log path"))]
     print("\n".join(tail[-2:]) + f"\n({time.perf_counter() - t:.0f} s)", flush=True)
-    return proc.stdout
+    return out
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -52,7 +74,8 @@ def main(argv: list[str] | None = None) -> None:
     args = p.parse_args(argv)
     common = ["--env", args.env, "-f", args.folder, "--seed", str(args.seed), "-tb", f"{args.folder}/tb"]
     step("MAAC, paper hyperparameters, short budget",
-         ["maac_sb3.train", "--algo", "maac", *common, "-n", str(args.maac_steps), "--eval-freq", "-1"])
+         ["maac_sb3.train", "--algo", "maac", *common, "-n", str(args.maac_steps), "--eval-freq", "-1"],
+         budget=args.maac_steps)
     step("DDSA (no parameters)", ["maac_sb3.train", "--algo", "ddsa", *common, "-n", "1000", "--eval-freq", "-1"])
     budget = [] if args.cpfa_steps is None else ["-n", str(args.cpfa_steps)]
     step("CPFA, tuned by the genetic search", ["maac_sb3.train", "--algo", "cpfa", *common, *budget,

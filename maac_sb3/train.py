@@ -17,7 +17,7 @@ import sys
 from importlib import resources
 
 from maac_sb3.zoo import (ALGORITHMS, EXTRA_SAMPLERS, ZOO_SAMPLERS, ForagingExperimentManager, HarnessError,
-                          check_env_id, register, user_errors)
+                          check_env_id, config_for, harness_env_kwargs, register, user_errors)
 
 DEFAULT_ENV = "ForagingSemiClustered-v0"
 
@@ -69,6 +69,41 @@ def _resume_identity(argv: list[str]) -> list[str]:
     return argv
 
 
+# the zoo's key:value flags (rl_zoo3.utils.StoreDict), whose values it eval()s
+STORE_DICT_FLAGS = ("-params", "--hyperparams", "--env-kwargs", "--eval-env-kwargs")
+
+
+def _pairs(argv: list[str], flag: str) -> list[str]:
+    """The ``key:value`` arguments that follow ``flag`` (nargs='+': up to the next option)."""
+    out: list[str] = []
+    for i, arg in enumerate(argv):
+        if arg == flag:
+            for value in argv[i + 1:]:
+                if value.startswith("-"):
+                    break
+                out.append(value)
+    return out
+
+
+def store_dict(argv: list[str], flag: str) -> dict:
+    """``flag``'s pairs evaluated as the zoo evaluates them (``eval`` in rl_zoo3.utils' namespace, so ``nn.ReLU``
+    and ``dict(...)`` work as there), or a HarnessError naming the pair instead of the zoo's NameError."""
+    import rl_zoo3.utils as zoo_utils
+
+    out = {}
+    for pair in _pairs(argv, flag):
+        key, sep, value = pair.partition(":")
+        if not sep or not key:
+            raise HarnessError(f"{flag} {pair}: not a key:value pair (e.g. {flag} batch_size:256)")
+        try:
+            out[key] = eval(value, vars(zoo_utils))  # noqa: S307  (what the zoo does with it next)
+        except Exception as err:  # noqa: BLE001  (any failure of the zoo's eval is a bad value)
+            raise HarnessError(f"{flag} {pair}: {value!r} is not a Python value ({type(err).__name__}: {err}); "
+                               f"numbers and True/False as they are, a string in quotes: "
+                               f"{key}:\"'{value}'\"") from None
+    return out
+
+
 def prepare_argv(argv: list[str]) -> tuple[list[str], str | None, str | None]:
     """The zoo's argv plus what only we understand: (argv, extra sampler, resume dir)."""
     argv = _resume_identity(argv)
@@ -83,6 +118,9 @@ def prepare_argv(argv: list[str]) -> tuple[list[str], str | None, str | None]:
         argv = [*argv, "--env", DEFAULT_ENV]
         env = DEFAULT_ENV
     check_env_id(env)
+    parsed = {flag: store_dict(argv, flag) for flag in STORE_DICT_FLAGS}
+    for flag in ("--env-kwargs", "--eval-env-kwargs"):  # a bad world fails here, before the zoo's dump
+        config_for(env, **harness_env_kwargs(algo, parsed[flag]))
     if _value(argv, "--conf-file", "-conf") is None:
         conf = resources.files("maac_sb3") / "hyperparams" / f"{algo}.yml"
         argv = [*argv, "--conf-file", str(conf)]
@@ -146,7 +184,7 @@ def main(argv: list[str] | None = None) -> None:
         print(__doc__)
     try:
         argv, extra_sampler, resume = prepare_argv(argv)
-    except HarnessError as err:
+    except user_errors() as err:
         raise SystemExit(f"maac_sb3.train: error: {err}") from None
     register()
     ForagingExperimentManager.extra_sampler = extra_sampler

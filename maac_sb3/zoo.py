@@ -16,6 +16,7 @@ and ``ForagingExperimentManager`` replaces the zoo's ExperimentManager where our
 
 from __future__ import annotations
 
+import dataclasses
 import glob
 import inspect
 import os
@@ -55,12 +56,13 @@ class HarnessError(ValueError):
 
 
 def user_errors() -> tuple[type[Exception], ...]:
-    """The exceptions that mean bad input, not a bug: the CLIs print their message in one line."""
+    """The exceptions that mean bad input or a machine's limit, not a bug: the CLIs print their message in one line
+    (OSError: a read-only folder, a full disk, a missing file)."""
     from maac_sb3.common.contract import EnvContractError
     from maac_sb3.scripted.base import ParameterError, ScriptedModelError
     from mpe_foraging import ConfigError
 
-    return HarnessError, ConfigError, EnvContractError, ScriptedModelError, ParameterError
+    return HarnessError, ConfigError, EnvContractError, ScriptedModelError, ParameterError, OSError
 
 
 # --- the scripted controllers as zoo algorithms ---------------------------------------------------------
@@ -300,7 +302,7 @@ class ForagingExperimentManager(ExperimentManager):
             with open(os.path.join(self.params_path, "config.yml")) as f:
                 saved = dict(yaml.load(f, Loader=yaml.UnsafeLoader))
             self.env_kwargs = recorded_world(self.save_path, self.env_id, self.algo,
-                                             dict(saved.get("env_kwargs") or {}))
+                                             dict(saved.get("env_kwargs") or {}), self.trained_agent)
             self.eval_env_kwargs = test_world_kwargs(self.env_kwargs)
             print(f"Resuming with the run's hyperparameters: {saved}")
             return {**saved, "env_kwargs": self.env_kwargs}, saved
@@ -419,40 +421,70 @@ class ForagingExperimentManager(ExperimentManager):
 
 
 # --- finding and loading a trained model (evaluate, enjoy) ------------------------------------------------
+def run_folder_env(folder: str) -> str | None:
+    """The training env id of a zoo run folder (``<env>_<n>``, holding a config.yml or a model zip), else None."""
+    name = os.path.basename(os.path.normpath(folder))
+    env, sep, n = name.rpartition("_")
+    if not sep or not n.isdigit() or env not in ENV_IDS or not os.path.isdir(folder):
+        return None
+    marks = (os.path.join(folder, env, "config.yml"), os.path.join(folder, f"{env}.zip"),
+             os.path.join(folder, "manifest.json"))
+    return env if any(os.path.exists(m) for m in marks) else None
+
+
 def find_model(algo: str, folder: str, env_id: str, exp_id: int = 0, load_best: bool = False,
                load_checkpoint: str | None = None, load_last_checkpoint: bool = False,
                model_path: str | None = None) -> tuple[str, str]:
     """``(model_path, run_dir)`` of a run in the zoo's layout ``<folder>/<algo>/<env>_<exp_id>/`` (exp_id 0:
-    the latest), or of an explicit ``model_path``."""
+    the latest), of a run folder given as ``folder`` itself (a model trained on another world than the one it is
+    evaluated on), or of an explicit ``model_path``."""
     if model_path is not None:
         if not os.path.isfile(model_path):
             raise HarnessError(f"--model {model_path}: no such file")
         return model_path, os.path.dirname(os.path.abspath(model_path))
     from rl_zoo3.utils import get_latest_run_id
 
-    algo_dir = os.path.join(folder, algo)
-    if exp_id == 0:
-        exp_id = get_latest_run_id(algo_dir, env_id)
-    run_dir = os.path.join(algo_dir, f"{env_id}_{exp_id}")
-    if exp_id <= 0 or not os.path.isdir(run_dir):
-        raise HarnessError(f"no {algo} run for {env_id} in {algo_dir} (looked for {env_id}_<n>/); train one with "
-                           f"python -m maac_sb3.train --algo {algo} --env {env_id} -f {folder}")
-    if load_best:
-        path = os.path.join(run_dir, "best_model.zip")
-    elif load_checkpoint is not None:
-        path = os.path.join(run_dir, f"rl_model_{load_checkpoint}_steps.zip")
-    elif load_last_checkpoint:
-        path = latest_checkpoint(run_dir, "--load-last-checkpoint")[0]
+    def model_in(run_dir: str, env: str) -> str:
+        """The model file the flags ask for in a run folder (it may not exist)."""
+        if load_best:
+            path = os.path.join(run_dir, "best_model.zip")
+        elif load_checkpoint is not None:
+            path = os.path.join(run_dir, f"rl_model_{load_checkpoint}_steps.zip")
+        elif load_last_checkpoint:
+            path = latest_checkpoint(run_dir, "--load-last-checkpoint")[0]
+        else:
+            path = os.path.join(run_dir, f"{env}.zip")
+        return path
+
+    def holds_model(run_dir: str) -> bool:
+        try:
+            return os.path.isfile(model_in(run_dir, env_id))
+        except HarnessError:  # no checkpoint there
+            return False
+
+    run_env = run_folder_env(folder)
+    if run_env is not None:  # a run folder itself (<log-folder>/<algo>/<env>_<n>): its model, whatever --env is
+        run_dir, env_id = folder, run_env
     else:
-        path = os.path.join(run_dir, f"{env_id}.zip")
+        algo_dir = os.path.join(folder, algo)
+        if exp_id == 0:  # the latest run that holds the model (-optimize leaves a folder without one)
+            exp_id = get_latest_run_id(algo_dir, env_id)
+            while exp_id > 1 and not holds_model(os.path.join(algo_dir, f"{env_id}_{exp_id}")):
+                exp_id -= 1
+        run_dir = os.path.join(algo_dir, f"{env_id}_{exp_id}")
+        if exp_id <= 0 or not os.path.isdir(run_dir):
+            raise HarnessError(f"no {algo} run for {env_id} in {algo_dir} (looked for {env_id}_<n>/); train one with "
+                               f"python -m maac_sb3.train --algo {algo} --env {env_id} -f {folder}, or give the run "
+                               "folder of a model trained on another world (-f <log-folder>/<algo>/<env>_<n>)")
+    path = model_in(run_dir, env_id)
     if not os.path.isfile(path):
         raise HarnessError(f"{path}: no such model file in the run folder {run_dir}")
     return path, run_dir
 
 
-def model_world(model_path: str | None) -> dict | None:
-    """The world a model file recorded (every ``ForagingConfig`` field), without loading the model: a MAAC zip's
-    ``world``, a scripted controller's ``config``; None for a file that records none (older MAAC zips, PPO)."""
+def _model_data(model_path: str | None) -> dict | None:
+    """The metadata of a model file without loading it: an SB3 zip's ``data``, a scripted controller's
+    ``data.json``; None for a missing or unreadable file."""
     import json
     import zipfile
 
@@ -463,15 +495,39 @@ def model_world(model_path: str | None) -> dict | None:
             names = set(zf.namelist())
             name = "data" if "data" in names else "data.json"  # SB3's zips, ours for the scripted controllers
             data = json.loads(zf.read(name))
-    except (zipfile.BadZipFile, KeyError, OSError, ValueError):
+    except (zipfile.BadZipFile, KeyError, OSError, ValueError, RuntimeError, EOFError):
         return None
+    return data if isinstance(data, dict) else None
+
+
+def model_world(model_path: str | None) -> dict | None:
+    """The world a model file recorded (every ``ForagingConfig`` field), without loading the model: a MAAC zip's
+    ``world``, a scripted controller's ``config``; None for a file that records none (older MAAC zips, PPO)."""
+    data = _model_data(model_path) or {}
     world = data.get("world", data.get("config"))
     return world if isinstance(world, dict) else None
 
 
+def model_algorithm(model_path: str | None) -> str | None:
+    """Which of our algorithms a model file holds (``maac``, ``ppo``, ``cpfa``, ``ddsa``), read from its metadata;
+    None when the file is unreadable or says nothing we know."""
+    data = _model_data(model_path)
+    if data is None:
+        return None
+    if isinstance(data.get("algorithm"), str):  # a scripted controller's data.json
+        return data["algorithm"].lower()
+    module = (data.get("policy_class") or {}).get("__module__", "") if isinstance(data.get("policy_class"),
+                                                                                   dict) else ""
+    if module.startswith("maac_sb3.maac"):
+        return "maac"
+    if "n_epochs" in data and "clip_range" in data:
+        return "ppo"
+    return None
+
+
 def trained_env_kwargs(run_dir: str | None, env_id: str | None = None, model_path: str | None = None) -> dict:
-    """The env kwargs a model trained with: its zoo run's saved ``<train env>/config.yml``; else the world its
-    file recorded (``model_world``); else {}."""
+    """The env kwargs overrides a zoo run trained with, as its saved ``<train env>/config.yml`` has them (the
+    command's, not the whole world: that is ``trained_world``); else the world ``model_path`` recorded; else {}."""
     import yaml
 
     found = sorted(glob.glob(os.path.join(run_dir, "*", "config.yml"))) if run_dir else []
@@ -484,13 +540,35 @@ def trained_env_kwargs(run_dir: str | None, env_id: str | None = None, model_pat
     return dict(saved.get("env_kwargs") or {})
 
 
+def trained_world(run_dir: str | None, env_id: str | None = None, model_path: str | None = None) -> dict | None:
+    """Every field of the world a model trained in, from its one record: the model file's own (a MAAC zip's
+    ``world``, a scripted controller's ``config``: ``model_world``); for a file that records none (PPO, older MAAC
+    zips), its run's manifest.json, then its run's config.yml overrides on ``env_id``'s world; else None.
+    evaluate, enjoy and ``--resume`` all read the world through here."""
+    import json
+
+    world = model_world(model_path)
+    if world is not None:
+        return world
+    manifest = os.path.join(run_dir or "", "manifest.json")
+    if run_dir and os.path.isfile(manifest):
+        with open(manifest) as f:
+            world = json.load(f).get("world")
+        if isinstance(world, dict):
+            return world
+    kwargs = trained_env_kwargs(run_dir, env_id)
+    if not kwargs:
+        return None
+    return json.loads(json.dumps(dataclasses.asdict(config_for(env_id, **kwargs)))) if env_id else kwargs
+
+
 def evaluation_env_kwargs(algo: str, run_dir: str | None, env_id: str, overrides: dict | None,
                           max_steps: int, model_path: str | None = None) -> dict:
-    """The world a saved model is evaluated or watched in: the test world of the run's training env kwargs
-    (the env id's world, with what the robots observe kept from training and the training-only fields, such as
-    the resource count and episode length, at their defaults: ``test_world_kwargs``), then ``overrides``, then
-    ``max_steps``, in the algorithm's action mode."""
-    trained = trained_env_kwargs(run_dir, env_id, model_path)
+    """The world a saved model is evaluated or watched in: the test world of the world it trained in
+    (``trained_world``: the env id's world, with what the robots are, sense and observe kept from training and the
+    training-only fields, such as the resource count and episode length, at the test world's: ``test_world_kwargs``),
+    then ``overrides``, then ``max_steps``, in the algorithm's action mode."""
+    trained = trained_world(run_dir, env_id, model_path)
     return harness_env_kwargs(algo, {**test_world_kwargs(trained), **(overrides or {}), "max_steps": max_steps})
 
 
@@ -505,34 +583,32 @@ def check_model_fits(algo: str, model, venv) -> None:
 
 
 def load_for_predict(algo: str, path: str):
-    """A loaded model whose ``predict`` takes joint (B, N, D) observations (PPO's is wrapped)."""
+    """A loaded model whose ``predict`` takes joint (B, N, D) observations (PPO's is wrapped). A file of another
+    algorithm, or a damaged one, is a HarnessError in one line."""
+    import zipfile
+
     if algo not in MODEL_CLASSES:
         raise HarnessError(f"--algo {algo} is not one of ours; valid: {', '.join(ALGORITHMS)}")
-    model = MODEL_CLASSES[algo].load(path, device="cpu") if algo in ("maac", "ppo") else \
-        MODEL_CLASSES[algo].load(path)
+    held = model_algorithm(path)
+    if held is not None and held != algo:
+        raise HarnessError(f"{path} holds a {held} model, not {algo}: use --algo {held}")
+    if algo in SCRIPTED:  # their load names a damaged file itself (ScriptedModelError)
+        return MODEL_CLASSES[algo].load(path)
+    if held is None and _model_data(path) is None:
+        raise HarnessError(f"{path} is not a readable model zip: damaged, truncated or not a saved model")
+    try:
+        model = MODEL_CLASSES[algo].load(path, device="cpu")
+    except (zipfile.BadZipFile, ValueError, KeyError, RuntimeError, EOFError, OSError) as err:
+        raise HarnessError(f"{path} cannot be loaded as a {algo} model ({type(err).__name__}: "
+                           f"{str(err).splitlines()[0] if str(err) else 'no detail'}): damaged or truncated") from None
     return SharedPolicy(model) if algo == "ppo" else model
 
 
-def machine() -> dict[str, Any]:
-    """What a run's numbers depend on: CPU, cores, torch and threads."""
-    import platform
-
-    import torch as th
-
-    cpu = platform.processor() or "unknown"
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
-    except OSError:
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "torch": th.__version__, "torch_threads": th.get_num_threads(),
-            "cuda": th.cuda.is_available(), "python": platform.python_version()}
+from maac_sb3.common.machine import machine  # noqa: E402  (what a run's numbers depend on; the manifest's)
 
 
 def training_world(model) -> dict | None:
     """Every field of the ForagingConfig ``model`` trains in, or None when its env does not show one."""
-    import dataclasses
-
     env = model.get_env() if hasattr(model, "get_env") else None
     for _ in range(10):  # through SB3 / SuperSuit wrappers down to a ForagingVecEnv (or a scripted model's own)
         config = getattr(env, "config", None)
@@ -545,17 +621,15 @@ def training_world(model) -> dict | None:
     return dataclasses.asdict(config) if isinstance(config, ForagingConfig) else None
 
 
-def recorded_world(run_dir: str, env_id: str, algo: str, env_kwargs: dict) -> dict:
-    """The env kwargs that rebuild the world a run trained in, as its manifest.json recorded it: where a world
-    default changed since the run started, the recorded value is added, so a resumed run keeps its world."""
-    import dataclasses
+def recorded_world(run_dir: str, env_id: str, algo: str, env_kwargs: dict, model_path: str | None = None) -> dict:
+    """The env kwargs that rebuild the world a run trained in, as its checkpoint (or manifest) recorded it
+    (``trained_world``): where a world default changed since the run started, the recorded value is added, so a
+    resumed run keeps its world."""
     import json
 
-    path = os.path.join(run_dir, "manifest.json")
-    if not os.path.isfile(path):
+    recorded = trained_world(run_dir, None, model_path)
+    if not recorded:
         return env_kwargs
-    with open(path) as f:
-        recorded = json.load(f).get("world") or {}
     current = json.loads(json.dumps(dataclasses.asdict(config_for(env_id, **harness_env_kwargs(algo, env_kwargs)))))
     gone = sorted(set(recorded) - set(current))
     if gone:

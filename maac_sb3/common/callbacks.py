@@ -34,9 +34,10 @@ def crossed(model, every_calls: int) -> bool:
     """Whether this vector step took the model's transition count across a multiple of ``every_calls`` vector
     steps' worth of transitions. Counting transitions rather than the callback's calls keeps a resumed run's
     checkpoints and validations on the same marks (100k, 200k ...) wherever the segment before it stopped."""
-    period = every_calls * model.n_envs
+    n_envs = getattr(model, "n_envs", None) or model.get_env().num_envs  # the scripted models have no n_envs
+    period = every_calls * n_envs
     t = model.num_timesteps
-    return t // period > (t - model.n_envs) // period
+    return t // period > (t - n_envs) // period
 
 
 class ForagingMetricsCallback(BaseCallback):
@@ -72,6 +73,19 @@ class ForagingMetricsCallback(BaseCallback):
                 self.logger.record_mean(f"foraging/agent_{k}_return", float(ret))
             self._returns[i] = 0.0
         return True
+
+
+def write_whole(path: str, write) -> None:
+    """``write(path + ".part")``, then rename it to ``path``: the file appears whole or not at all. A failed write
+    (a full disk, a read-only folder) removes its ``.part`` and raises."""
+    part = path + ".part"
+    try:
+        write(part)
+        os.replace(part, path)
+    except BaseException:
+        if os.path.exists(part):
+            os.remove(part)
+        raise
 
 
 class AtomicCheckpointCallback(CheckpointCallback):
@@ -116,18 +130,14 @@ class AtomicCheckpointCallback(CheckpointCallback):
         buffer = getattr(self.model, "replay_buffer", None)
         if self.save_replay_buffer and buffer is not None:
             path = self._checkpoint_path("replay_buffer_", extension="pkl")
-            self.model.save_replay_buffer(path + ".part")
-            os.replace(path + ".part", path)
+            write_whole(path, self.model.save_replay_buffer)
             if path not in self._buffers:  # a resume rewrites the buffer a kill left without its model
                 self._buffers.append(path)
         vec_normalize = self.model.get_vec_normalize_env() if self.save_vecnormalize else None
         if vec_normalize is not None:
-            path = self._checkpoint_path("vecnormalize_", extension="pkl")
-            vec_normalize.save(path + ".part")
-            os.replace(path + ".part", path)
+            write_whole(self._checkpoint_path("vecnormalize_", extension="pkl"), vec_normalize.save)
         path = self._checkpoint_path(extension="zip")
-        self.model.save(path + ".part")
-        os.replace(path + ".part", path)
+        write_whole(path, self.model.save)
         if self.keep_buffers is not None:  # only after the new checkpoint is complete
             while len(self._buffers) > self.keep_buffers:
                 old = self._buffers.pop(0)

@@ -43,10 +43,14 @@ def test_cli_every_algo_trains_saves_evaluates_and_continues(tmp_path, algo):
     out = run("maac_sb3.evaluate", "--algo", algo, "-f", logs, "--env", ENV, "--episodes", "2", "--max-steps", "100",
               "--no-progress").stdout
     assert "| step |" in out and "agent-agent collisions" in out
-    data = json.loads(next(run_dir.glob("evaluation_*.json")).read_text())
+    # outputs go to <folder>/eval, named for the algorithm, the mode, the world and the seeds
+    (path,) = (Path(logs) / "eval").glob("*.json")
+    assert path.name == f"evaluation_{algo}-argmax_{ENV}_100steps_seeds1000-1001.json"
+    data = json.loads(path.read_text())
     collected = np.array(data["episodes"][algo]["collected_at"])
     assert collected.shape == (2, 1) and np.all(collected <= np.array(data["episodes"][algo]["ceiling_at"]))
-    assert next(run_dir.glob("evaluation_*.csv")).read_text().startswith("model,metric,step,mean,ci95")
+    assert path.with_suffix(".csv").read_text().startswith("model,metric,step,mean,ci95")
+    assert not list(run_dir.glob("evaluation_*"))
     # continue from the saved model (-i), as rl_zoo3 does: a second run folder, the counters go on
     checkpoint = sorted(run_dir.glob("rl_model_*_steps.zip"))
     start = str(checkpoint[-1] if checkpoint else run_dir / f"{ENV}.zip")
@@ -80,7 +84,7 @@ def test_cli_compare_mode_uses_the_same_seeds(tmp_path):
     out = run("maac_sb3.evaluate", "--compare", "ddsa", "cpfa", "-f", logs, "--env", ENV, "--episodes", "3",
               "--max-steps", "100", "--no-progress").stdout
     assert "ddsa collected" in out and "cpfa collected" in out
-    (path,) = glob.glob(str(tmp_path / "logs" / "comparisons" / "*.json"))
+    (path,) = glob.glob(str(tmp_path / "logs" / "eval" / "*.json"))
     data = json.loads(Path(path).read_text())
     assert data["episodes"]["ddsa"]["seeds"] == data["episodes"]["cpfa"]["seeds"] == [1000, 1001, 1002]
     assert data["episodes"]["ddsa"]["ceiling_at"] == data["episodes"]["cpfa"]["ceiling_at"]
@@ -114,6 +118,21 @@ def test_cli_evaluate_errors(tmp_path):
     assert proc.returncode != 0 and "no maac run for ForagingSemiClustered-v0" in proc.stderr
 
 
+def rewrite_world(path: Path, **fields) -> None:
+    """Change fields of the world a MAAC zip recorded (its ``data`` member), as an older version would have saved
+    it."""
+    import zipfile
+
+    with zipfile.ZipFile(path) as zf:
+        members = {name: zf.read(name) for name in zf.namelist()}
+    data = json.loads(members["data"])
+    data["world"].update(fields)
+    members["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, content in members.items():
+            zf.writestr(name, content)
+
+
 def test_cli_killed_training_resumes_from_its_last_checkpoint_with_its_replay_buffer(tmp_path):
     logs = tmp_path / "logs"
     cmd = [sys.executable, "-m", "maac_sb3.train", "--algo", "maac", "--env", ENV, "-f", str(logs), "--eval-freq",
@@ -133,11 +152,10 @@ def test_cli_killed_training_resumes_from_its_last_checkpoint_with_its_replay_bu
     assert saved, "no checkpoint was written before the kill"
     last = saved[-1]
     config = (run_dir / ENV / "config.yml").read_text()
-    # a world default that changed after the run started (r_dis did): the resumed run keeps its recorded world
-    manifest = json.loads((run_dir / "manifest.json").read_text())
-    assert manifest["world"]["r_dis"] == -0.1
-    manifest["world"]["r_dis"] = -0.5
-    (run_dir / "manifest.json").write_text(json.dumps(manifest))
+    # a world default that changed after the run started (r_dis did): the resumed run keeps the world its
+    # checkpoint recorded
+    assert json.loads((run_dir / "manifest.json").read_text())["world"]["r_dis"] == -0.1
+    rewrite_world(run_dir / f"rl_model_{last}_steps.zip", r_dis=-0.5)
     # the same flags minus those that would change the run: it keeps its own hyperparameters and world
     out = run("maac_sb3.train", "-f", str(logs), "--eval-freq", "-1", "--save-freq", "400", "-n", str(last + 400),
               "--resume", str(run_dir)).stdout
@@ -186,8 +204,7 @@ def test_cli_a_signal_saves_the_model_and_a_checkpoint_where_it_stopped(tmp_path
     assert (run_dir / f"rl_model_replay_buffer_{reached}_steps.pkl").exists()
     assert not list(run_dir.glob("*.part"))
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks" / "paper"))
-    import common as C
+    from benchmarks.paper import common as C
 
     paper_run = C.Run("stopped", "maac", ENV, "test", seed=1, folder=str(logs))
     assert not C.finished(paper_run) and "--resume" in C.train_command(paper_run)
@@ -237,3 +254,88 @@ def test_cli_user_errors_are_one_line_not_a_traceback(tmp_path):
     proc = run("maac_sb3.train", "--resume", f"{logs}/maac/{ENV}_9", check=False, timeout=120)
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     assert f"--resume {logs}/maac/{ENV}_9: no such run folder" in proc.stderr, proc.stderr[-2000:]
+
+
+MODELS = Path(__file__).resolve().parents[2] / "benchmarks" / "paper" / "models"
+
+
+def test_cli_compare_published_model_files_with_labels_and_modes(tmp_path):
+    """The committed models side by side: MAAC by argmax and sampled, CPFA and DDSA in one table, on the same seeds;
+    the outputs go to <folder>/eval, never into the models folder; the header says which world each ran in."""
+    before = sorted(p.name for p in MODELS.iterdir())
+    logs = tmp_path / "logs"
+    out = run("maac_sb3.evaluate", "--compare", f"MAAC argmax=maac:{MODELS}/maac_semi.zip:argmax",
+              f"MAAC sampled=maac:{MODELS}/maac_semi.zip:sampled", f"cpfa:{MODELS}/cpfa_semi.zip",
+              f"ddsa:{MODELS}/ddsa.zip", "-f", str(logs), "--episodes", "2", "--max-steps", "100",
+              "--no-progress").stdout
+    for name in ("MAAC argmax", "MAAC sampled", "cpfa", "ddsa"):
+        assert f"| {name} collected" in out or f" {name} collected |" in out, out
+    assert "ddsa (argmax, " in out and "another world than it trained in: max_steps 1000 -> 100" in out
+    (path,) = (logs / "eval").glob("*.json")
+    assert path.name == ("evaluation_MAAC-argmax_MAAC-sampled_cpfa-argmax_ddsa-argmax_ForagingSemiClustered-v0_"
+                         "100steps_seeds1000-1001.json")
+    meta = json.loads(path.read_text())["meta"]
+    assert [m["mode"] for m in meta["models"].values()] == ["argmax", "sampled", "argmax", "argmax"]
+    assert sorted(p.name for p in MODELS.iterdir()) == before
+
+
+def test_cli_bad_values_damaged_files_and_unwritable_folders_are_one_line(tmp_path):
+    """Each as a new user meets it: a value the zoo cannot evaluate, a bad world before any hyperparameter dump, a
+    truncated or corrupted MAAC zip, a model of another algorithm, a log folder that cannot be written."""
+    import shutil
+    import zipfile
+
+    truncated = tmp_path / "truncated.zip"
+    truncated.write_bytes((MODELS / "maac_semi.zip").read_bytes()[:3_000_000])
+    corrupted = tmp_path / "corrupted.zip"
+    shutil.copy(MODELS / "maac_semi.zip", corrupted)
+    with zipfile.ZipFile(corrupted) as zf:
+        offset = zf.getinfo("policy.pth").header_offset + 200
+    data = bytearray(corrupted.read_bytes())
+    data[offset:offset + 64] = bytes(64)
+    corrupted.write_bytes(bytes(data))
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    cases = [
+        ("maac_sb3.train", ["--algo", "maac", "-params", "batch_size:abc"], "-params batch_size:abc: 'abc' is not a "
+                                                                            "Python value"),
+        ("maac_sb3.train", ["--algo", "maac", "--env-kwargs", "max_steps:abc"], "--env-kwargs max_steps:abc"),
+        ("maac_sb3.train", ["--algo", "maac", "--env-kwargs", "bogus:3"], "unknown ForagingConfig field(s) 'bogus'"),
+        ("maac_sb3.train", ["--algo", "ddsa", "-f", str(afile / "logs")], "Not a directory"),
+        ("maac_sb3.evaluate", ["--algo", "maac", "--model", str(truncated)], "is not a readable model zip"),
+        ("maac_sb3.evaluate", ["--algo", "maac", "--model", str(corrupted)], "cannot be loaded as a maac model"),
+        ("maac_sb3.evaluate", ["--algo", "maac", "--model", str(MODELS / "ddsa.zip")], "holds a ddsa model, not "
+                                                                                        "maac: use --algo ddsa"),
+        ("maac_sb3.evaluate", ["--algo", "ddsa", "--model", str(MODELS / "ddsa.zip"), "--max-steps", "50"],
+         "shorter than the world's metrics_interval"),
+        ("maac_sb3.enjoy", ["--algo", "ddsa", "--model", str(MODELS / "maac_semi.zip"), "--gif",
+                            str(tmp_path / "x.gif")], "holds a maac model, not ddsa"),
+    ]
+    for module, args, message in cases:
+        extra = ["-n", "10", "-f", str(tmp_path / "logs")] if module.endswith("train") and "-f" not in args else []
+        proc = run(module, *args, *extra, check=False, timeout=120)
+        assert proc.returncode != 0, (module, args)
+        assert "Traceback" not in proc.stderr, (module, args, proc.stderr[-2000:])
+        lines = (proc.stdout + proc.stderr).strip().splitlines()
+        assert lines[-1].startswith(f"{module}: error:") and message in lines[-1], (module, args, lines[-5:])
+        if "--env-kwargs" in args or "-params" in args:
+            assert len(lines) == 1, (args, lines[:5])  # no hyperparameter dump before it
+
+
+def test_a_checkpoint_on_a_full_disk_leaves_no_part_file(tmp_path):
+    """A write that fails (a full disk) removes its .part and raises; the checkpoint before it stays whole."""
+    import errno
+
+    from maac_sb3.common.callbacks import write_whole
+
+    def full_disk(path):
+        with open(path, "wb") as f:
+            f.write(b"half a buffer")
+        raise OSError(errno.ENOSPC, "No space left on device", path)
+
+    target = tmp_path / "rl_model_replay_buffer_100_steps.pkl"
+    with pytest.raises(OSError, match="No space left"):
+        write_whole(str(target), full_disk)
+    assert not list(tmp_path.iterdir())
+    write_whole(str(target), lambda path: Path(path).write_bytes(b"whole"))
+    assert target.read_bytes() == b"whole" and not list(tmp_path.glob("*.part"))
