@@ -66,7 +66,33 @@ def _resume_identity(argv: list[str]) -> list[str]:
         if _value(argv, flag) is not None:
             raise HarnessError(f"{flag} is not allowed with --resume: a resumed run keeps the hyperparameters and "
                                "world it started with (only -n, the budget, may change)")
-    return argv
+    return [*argv, *_kept_frequencies(folder, env, argv)]
+
+
+# what a resumed segment keeps from the run's first command unless it is given again
+KEPT_ON_RESUME = {"--save-freq": "save_freq", "--eval-freq": "eval_freq", "--eval-episodes": "eval_episodes",
+                  "-tb": "tensorboard_log", "--log-interval": "log_interval"}
+
+
+def _kept_frequencies(run_dir: str, env: str, argv: list[str]) -> list[str]:
+    """The run's checkpoint and validation frequencies (and TensorBoard folder, log interval) from the arguments
+    it started with (``<run>/<env>/args.yml``, the zoo's record), for the flags the resume does not give."""
+    import yaml
+
+    path = os.path.join(run_dir, env, "args.yml")
+    if not os.path.isfile(path):
+        return []
+    with open(path) as f:
+        saved = yaml.load(f, Loader=yaml.UnsafeLoader) or {}  # our own run's file (an OrderedDict)
+    given = set(argv) | {a.split("=", 1)[0] for a in argv if a.startswith("--")}
+    if "--tensorboard-log" in given:
+        given.add("-tb")
+    out = []
+    for flag, key in KEPT_ON_RESUME.items():
+        value = saved.get(key)
+        if flag not in given and value not in (None, ""):
+            out += [flag, str(value)]
+    return out
 
 
 # the zoo's key:value flags (rl_zoo3.utils.StoreDict), whose values it eval()s

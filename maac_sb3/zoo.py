@@ -196,16 +196,41 @@ def harness_env_kwargs(algo: str, env_kwargs: dict | None) -> dict:
 
 
 def make_venv(algo: str, env_id: str, n_envs: int, seed: int | None = None, env_kwargs: dict | None = None,
-              monitor_file: str | None = None) -> VecEnv:
-    """The training/evaluation VecEnv of ``algo`` on ``env_id``, under VecMonitor."""
+              monitor_file: str | None = None, append_monitor: bool = False) -> VecEnv:
+    """The training/evaluation VecEnv of ``algo`` on ``env_id``, under VecMonitor (``append_monitor``: keep the rows
+    an earlier segment of the run wrote to ``monitor_file``)."""
     kwargs = harness_env_kwargs(algo, env_kwargs)
     if algo == "ppo":
         venv = ppo_venv(env_id, n_envs, seed, **kwargs)
     else:
         venv = ForagingVecEnv(n_envs, env_id, seed=seed, **kwargs)
+    earlier = None  # a resumed run's monitor.csv, as its earlier segments left it (VecMonitor truncates it)
+    if append_monitor and monitor_file is not None and os.path.isfile(monitor_file):
+        with open(monitor_file, "rb") as f:
+            earlier = f.read()
     monitored = VecMonitor(venv, filename=monitor_file)
+    if earlier:
+        keep_monitor_rows(monitored, earlier)
     monitored.config = venv.config
     return monitored
+
+
+def keep_monitor_rows(monitored: VecMonitor, earlier: bytes) -> None:
+    """A resumed run's monitor.csv keeps the rows of its earlier segments: they are put back and the new segment's
+    rows appended, their time column ``t`` counted from the first segment's start (the file's header line)."""
+    import json
+
+    from stable_baselines3.common.monitor import ResultsWriter
+
+    path = monitored.results_writer.file_handler.name
+    monitored.results_writer.close()
+    with open(path, "wb") as f:
+        f.write(earlier if earlier.endswith(b"\n") else earlier + b"\n")
+    monitored.results_writer = ResultsWriter(path, extra_keys=monitored.info_keywords, override_existing=False)
+    try:
+        monitored.t_start = float(json.loads(earlier.split(b"\n", 1)[0][1:])["t_start"])
+    except (ValueError, KeyError, TypeError):
+        pass  # no readable header: t counts from this segment's start
 
 
 # --- hyperparameter search -----------------------------------------------------------------------------
@@ -331,7 +356,8 @@ class ForagingExperimentManager(ExperimentManager):
         monitor = os.path.join(log_dir, "monitor.csv") if log_dir else None
         kwargs = self.eval_env_kwargs if eval_env else self.env_kwargs
         seed = None if self.seed is None else self.seed + (EVAL_CALLBACK_OFFSET if eval_env else 0)
-        return make_venv(self.algo, self.env_id, n_envs, seed, kwargs, monitor)
+        return make_venv(self.algo, self.env_id, n_envs, seed, kwargs, monitor,
+                         append_monitor=self.resume_dir is not None)
 
     def create_callbacks(self):
         super().create_callbacks()
@@ -663,6 +689,8 @@ def write_manifest(run_dir: str, algo: str, env_id: str, seed, budget: int, mode
         "last_saved": stamp(now),
         "wall_seconds": None if started is None else round(now - started, 1),
         "timesteps_reached": int(getattr(model, "num_timesteps", 0)),
+        "budget_timesteps": int(budget),  # a resumed segment may be given another -n
+        "seed": seed,  # a resumed segment draws its own (rollouts, exploration) unless --seed is given
         "machine": machine(),
     }
     # a segment is updated at every checkpoint and at the end, so a killed run keeps its wall time too
@@ -672,6 +700,7 @@ def write_manifest(run_dir: str, algo: str, env_id: str, seed, budget: int, mode
         manifest["segments"][same[0]] = segment
     else:
         manifest["segments"].append(segment)
+    manifest["budget_timesteps"] = int(budget)  # the newest segment's: what --resume and reproduce.py aim at
     manifest["timesteps"] = int(getattr(model, "num_timesteps", 0))
     world = training_world(model)
     if world is not None:  # every field of the world it trained in, defaults included (they may change later)

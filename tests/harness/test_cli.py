@@ -156,8 +156,10 @@ def test_cli_killed_training_resumes_from_its_last_checkpoint_with_its_replay_bu
     # checkpoint recorded
     assert json.loads((run_dir / "manifest.json").read_text())["world"]["r_dis"] == -0.1
     rewrite_world(run_dir / f"rl_model_{last}_steps.zip", r_dis=-0.5)
-    # the same flags minus those that would change the run: it keeps its own hyperparameters and world
-    out = run("maac_sb3.train", "-f", str(logs), "--eval-freq", "-1", "--save-freq", "400", "-n", str(last + 400),
+    monitor_before = (run_dir / "monitor.csv").read_text().splitlines()
+    # the same flags minus those that would change the run: it keeps its own hyperparameters, world and checkpoint
+    # frequency (--save-freq is not given again)
+    out = run("maac_sb3.train", "-f", str(logs), "--eval-freq", "-1", "-n", str(last + 400),
               "--resume", str(run_dir)).stdout
     assert f"rl_model_replay_buffer_{last}_steps.pkl" in out
     assert "Resuming with the run's hyperparameters" in out and "'n_envs': 4" in out
@@ -165,7 +167,17 @@ def test_cli_killed_training_resumes_from_its_last_checkpoint_with_its_replay_bu
     assert len(list(run_dir.glob("rl_model_replay_buffer_*_steps.pkl"))) <= 2  # the old segment's are pruned too
     assert f"Resuming at {last} of {last + 400} timesteps" in out
     assert "it keeps the world it trained in: r_dis=-0.5 (default now -0.1)" in out
-    assert json.loads((run_dir / "manifest.json").read_text())["world"]["r_dis"] == -0.5
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert manifest["world"]["r_dis"] == -0.5
+    # every segment with its budget and seed; the run's budget is the newest segment's
+    assert [s["budget_timesteps"] for s in manifest["segments"]] == [100000, last + 400]
+    assert manifest["segments"][0]["seed"] == 1 and isinstance(manifest["segments"][1]["seed"], int)
+    assert manifest["budget_timesteps"] == last + 400
+    # monitor.csv keeps the killed segment's episodes and appends the resumed one's, in one time line
+    monitor_after = (run_dir / "monitor.csv").read_text().splitlines()
+    assert monitor_after[:len(monitor_before)] == monitor_before and len(monitor_after) > len(monitor_before)
+    times = [float(line.split(",")[2]) for line in monitor_after[2:] if line.count(",") >= 2]
+    assert times == sorted(times)
 
     from maac_sb3 import MAAC
     model = MAAC.load(run_dir / f"{ENV}.zip")
