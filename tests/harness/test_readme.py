@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 MODELS = ROOT / "benchmarks" / "paper" / "models"
 # appended to each kind of line: a few hundred transitions, small batches, short episodes
@@ -57,6 +59,7 @@ def test_readme_lists_the_clis():
     assert modules == {"maac_sb3.train", "maac_sb3.evaluate", "maac_sb3.enjoy"}, modules
 
 
+@pytest.mark.slow
 def test_every_readme_cli_line_works_as_written(tmp_path):
     (tmp_path / "benchmarks" / "paper").mkdir(parents=True)
     (tmp_path / "benchmarks" / "paper" / "models").symlink_to(MODELS)
