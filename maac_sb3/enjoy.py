@@ -18,8 +18,8 @@ import numpy as np
 from maac_sb3.common.evaluation import seed_worlds
 from maac_sb3.common.vec_env import ForagingVecEnv
 from maac_sb3.evaluate import DEFAULT_SEED, parse_env_kwargs
-from maac_sb3.zoo import (ALGORITHMS, check_env_id, check_model_fits, evaluation_env_kwargs, find_model,
-                          load_for_predict, user_errors)
+from maac_sb3.harness import (NAMES, check_env_id, check_model_fits, evaluation_env_kwargs, find_model,
+                              load_for_predict, user_errors)
 
 
 def record(model, env: ForagingVecEnv, seed: int, every: int = 1, on_frame=None) -> tuple[list[np.ndarray], dict]:
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> None:
     import maac_sb3  # noqa: F401
 
     p = argparse.ArgumentParser(prog="python -m maac_sb3.enjoy", description=__doc__.split("\n")[0])
-    p.add_argument("--algo", choices=ALGORITHMS, required=True)
+    p.add_argument("--algo", choices=NAMES, required=True)
     p.add_argument("-f", "--folder", default="logs")
     p.add_argument("--env", default="ForagingSemiClustered-v0")
     p.add_argument("--exp-id", type=int, default=0)

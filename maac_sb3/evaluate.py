@@ -28,8 +28,8 @@ import numpy as np
 from maac_sb3.common.evaluation import EpisodeResults, mean_ci, run_episodes
 from maac_sb3.common.seeds import TEST_SEED
 from maac_sb3.common.vec_env import ForagingVecEnv, config_for
-from maac_sb3.zoo import (ALGORITHMS, HarnessError, check_env_id, check_model_fits, evaluation_env_kwargs,
-                          find_model, load_for_predict, trained_world, user_errors)
+from maac_sb3.harness import (NAMES, HarnessError, check_env_id, check_model_fits, evaluation_env_kwargs,
+                              find_model, load_for_predict, trained_world, user_errors)
 
 DEFAULT_SEED = TEST_SEED  # the test worlds (maac_sb3/common/seeds.py): comparable with the published tables
 
@@ -187,9 +187,9 @@ def parse_spec(spec: str, folder: str) -> ModelSpec:
     if not sep:
         label, rest = None, spec
     parts = rest.split(":")
-    if parts[0] not in ALGORITHMS:
+    if parts[0] not in NAMES:
         raise HarnessError(f"--compare {spec}: {parts[0] or '(nothing)'} is not one of ours; valid: "
-                           f"{', '.join(ALGORITHMS)} (a spec is [LABEL=]ALGO[:FOLDER|:FILE.zip][:EXP_ID]"
+                           f"{', '.join(NAMES)} (a spec is [LABEL=]ALGO[:FOLDER|:FILE.zip][:EXP_ID]"
                            "[:argmax|:sampled])")
     out = ModelSpec(parts[0], folder=folder, label=label or None)
     for part in parts[1:]:
@@ -230,7 +230,7 @@ def world_change(trained: dict | None, evaluated) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m maac_sb3.evaluate", description=__doc__.split("\n")[0])
-    p.add_argument("--algo", choices=ALGORITHMS, help="the algorithm of the model to evaluate")
+    p.add_argument("--algo", choices=NAMES, help="the algorithm of the model to evaluate")
     p.add_argument("--compare", nargs="+", metavar="[LABEL=]ALGO[:FOLDER|:FILE.zip][:EXP_ID][:argmax|:sampled]",
                    help="evaluate several models on the same seeds, side by side")
     p.add_argument("-f", "--folder", default="logs", help="log folder (rl_zoo3 layout), default logs")

@@ -16,9 +16,11 @@ import os
 import sys
 from importlib import resources
 
-from maac_sb3.zoo import (ALGORITHMS, EXTRA_SAMPLERS, ZOO_SAMPLERS, ForagingExperimentManager, HarnessError,
-                          check_env_id, config_for, harness_env_kwargs, register, user_errors)
+from maac_sb3.common.vec_env import config_for
+from maac_sb3.harness import (EXTRA_SAMPLERS, ZOO_SAMPLERS, ForagingExperimentManager, HarnessError, check_env_id,
+                              get, harness_env_kwargs, register, user_errors)
 
+DEFAULT_ALGO = "maac"
 DEFAULT_ENV = "ForagingSemiClustered-v0"
 
 
@@ -135,10 +137,9 @@ def prepare_argv(argv: list[str]) -> tuple[list[str], str | None, str | None]:
     argv = _resume_identity(argv)
     algo = _value(argv, "--algo")
     if algo is None:
-        argv = ["--algo", "maac", *argv]
-        algo = "maac"
-    if algo not in ALGORITHMS:
-        raise HarnessError(f"--algo {algo} is not one of ours; valid: {', '.join(ALGORITHMS)}")
+        argv = ["--algo", DEFAULT_ALGO, *argv]
+        algo = DEFAULT_ALGO
+    spec = get(algo)  # an unknown --algo fails here, listing ours
     env = _value(argv, "--env")
     if env is None:
         argv = [*argv, "--env", DEFAULT_ENV]
@@ -148,7 +149,7 @@ def prepare_argv(argv: list[str]) -> tuple[list[str], str | None, str | None]:
     for flag in ("--env-kwargs", "--eval-env-kwargs"):  # a bad world fails here, before the zoo's dump
         config_for(env, **harness_env_kwargs(algo, parsed[flag]))
     if _value(argv, "--conf-file", "-conf") is None:
-        conf = resources.files("maac_sb3") / "hyperparams" / f"{algo}.yml"
+        conf = resources.files("maac_sb3") / "hyperparams" / spec.hyperparams
         argv = [*argv, "--conf-file", str(conf)]
     sampler = _value(argv, "--sampler")
     extra = None

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import csv
 import json
-import re
 import shutil
 import subprocess
 import sys
@@ -83,8 +82,9 @@ def run_dir(run: Run) -> Path:
 
 def checkpoints(run: Run) -> list[tuple[int, Path]]:
     """(transitions, path) of every ``rl_model_<N>_steps.zip`` the run's training left, oldest first."""
-    found = [(int(re.search(r"_(\d+)_steps", p.name).group(1)), p) for p in run_dir(run).glob("rl_model_*_steps.zip")]
-    return sorted(found)
+    from maac_sb3.harness.runs import checkpoints as run_checkpoints
+
+    return [(steps, Path(path)) for steps, path in run_checkpoints(run_dir(run))]
 
 
 def finished(run: Run) -> bool:
@@ -116,7 +116,7 @@ def train_command(run: Run) -> list[str]:
         cmd += ["--storage", str(Path(run.folder) / f"{run.name}.log"), "--study-name", run.name]
     if run.algo == "ddsa":
         cmd += ["-n", "1000"]
-    if folder.is_dir() and not list(folder.glob("rl_model_*_steps.zip")):
+    if folder.is_dir() and not checkpoints(run):
         shutil.rmtree(folder)  # killed before its first checkpoint: nothing to resume (a GA resumes from its storage)
     if folder.is_dir():  # a killed run: continue from its newest checkpoint with the world it started with
         return cmd + ["--resume", str(Path(run.folder) / run.algo / folder.name)]  # as -f names it
@@ -154,7 +154,7 @@ def learning_curve(run: Run) -> list[dict]:
 
 def publish(run: Run) -> None:
     """Copy a finished run's model, manifest, env kwargs and learning curve into benchmarks/paper/models/."""
-    from maac_sb3.zoo import trained_env_kwargs
+    from maac_sb3.harness.runs import trained_env_kwargs
 
     folder = run_dir(run)
     MODELS.mkdir(parents=True, exist_ok=True)

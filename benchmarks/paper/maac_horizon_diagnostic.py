@@ -25,7 +25,7 @@ from maac_sb3.common import ForagingVecEnv
 from maac_sb3.common.evaluation import seed_worlds
 from maac_sb3.scripted import DDSA
 from maac_sb3.evaluate import parse_env_kwargs
-from maac_sb3.zoo import load_for_predict
+from maac_sb3.harness.runs import load_for_predict
 from mpe_foraging import ObservationLayout
 
 ENV_ID = "ForagingSemiClustered-v0"

@@ -6,7 +6,7 @@ import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from maac_sb3.common.callbacks import ForagingMetricsCallback
-from maac_sb3.zoo import make_venv, ZOO_CLASSES
+from maac_sb3.harness import ALGORITHMS, make_venv
 
 EXPECTED = {"foraging/collected", "foraging/collected_at_50", "foraging/agent_collisions",
             "foraging/block_collisions", "foraging/agent_0_return", "foraging/agent_5_return"}
@@ -28,7 +28,7 @@ def test_foraging_metrics_reach_tensorboard(tmp_path, algo, kwargs, steps):
     n_envs = 2 if algo != "ddsa" else 1
     env = make_venv(algo, "ForagingSemiClustered-v0", n_envs, seed=0,
                     env_kwargs=dict(max_steps=100, metrics_interval=50))
-    model = ZOO_CLASSES[algo]("MlpPolicy", env, tensorboard_log=str(tmp_path), **kwargs)
+    model = ALGORITHMS[algo].zoo_class("MlpPolicy", env, tensorboard_log=str(tmp_path), **kwargs)
     agents = 6 if algo == "ppo" else 1
     model.learn(steps, callback=ForagingMetricsCallback(agents_per_world=agents), log_interval=1)
     assert EXPECTED <= tags(tmp_path), sorted(tags(tmp_path))
@@ -49,12 +49,12 @@ def test_manifest_survives_a_kill_mid_write(tmp_path, monkeypatch):
     """The manifest is replaced whole: a run killed while writing it keeps the last one and still resumes."""
     import json
 
-    from maac_sb3 import zoo
+    from maac_sb3.harness import runs
 
     class Model:
         num_timesteps = 400
 
-    first = zoo.write_manifest(str(tmp_path), "maac", "ForagingSemiClustered-v0", 0, 800, Model(), 0.0)
+    first = runs.write_manifest(str(tmp_path), "maac", "ForagingSemiClustered-v0", 0, 800, Model(), 0.0)
 
     def killed(obj, f, **kwargs):
         f.write('{"algo": "ma')  # half a file, then the process dies
@@ -62,16 +62,16 @@ def test_manifest_survives_a_kill_mid_write(tmp_path, monkeypatch):
 
     monkeypatch.setattr(json, "dump", killed)
     with pytest.raises(KeyboardInterrupt):
-        zoo.write_manifest(str(tmp_path), "maac", "ForagingSemiClustered-v0", 0, 800, Model(), 0.0)
+        runs.write_manifest(str(tmp_path), "maac", "ForagingSemiClustered-v0", 0, 800, Model(), 0.0)
     monkeypatch.undo()
     assert json.loads((tmp_path / "manifest.json").read_text()) == first
-    again = zoo.write_manifest(str(tmp_path), "maac", "ForagingSemiClustered-v0", 0, 800, Model(), 0.0)
+    again = runs.write_manifest(str(tmp_path), "maac", "ForagingSemiClustered-v0", 0, 800, Model(), 0.0)
     assert again["timesteps"] == 400 and len(again["segments"]) == 1
 
 
 def test_manifest_records_the_whole_training_world(tmp_path):
     """Every world field, defaults included: a default that changes later cannot silently change the record."""
-    from maac_sb3 import zoo
+    from maac_sb3.harness import runs
     from maac_sb3.common import ForagingVecEnv
 
     env = ForagingVecEnv(1, "ForagingClustered-v0", max_steps=100)
@@ -82,7 +82,7 @@ def test_manifest_records_the_whole_training_world(tmp_path):
         def get_env(self):
             return env
 
-    world = zoo.write_manifest(str(tmp_path), "maac", "ForagingClustered-v0", 0, 100, Model(), 0.0)["world"]
+    world = runs.write_manifest(str(tmp_path), "maac", "ForagingClustered-v0", 0, 100, Model(), 0.0)["world"]
     assert world["layout"] == "clustered" and world["max_steps"] == 100 and world["r_dis"] == env.config.r_dis
 
 
@@ -91,17 +91,18 @@ def test_resume_rebuilds_the_recorded_world(tmp_path):
     import dataclasses
     import json
 
-    from maac_sb3 import zoo
+    from maac_sb3.common import config_for
+    from maac_sb3.harness import HarnessError, runs
 
     env = "ForagingClustered-v0"
     manifest = tmp_path / "manifest.json"
-    assert zoo.recorded_world(str(tmp_path), env, "maac", {"max_steps": 100}) == {"max_steps": 100}  # no manifest
-    world = json.loads(json.dumps(dataclasses.asdict(zoo.config_for(env, max_steps=100))))
+    assert runs.recorded_world(str(tmp_path), env, "maac", {"max_steps": 100}) == {"max_steps": 100}  # no manifest
+    world = json.loads(json.dumps(dataclasses.asdict(config_for(env, max_steps=100))))
     manifest.write_text(json.dumps({"world": {**world, "r_dis": -0.5}}))
-    assert zoo.recorded_world(str(tmp_path), env, "maac", {"max_steps": 100}) == {"max_steps": 100, "r_dis": -0.5}
+    assert runs.recorded_world(str(tmp_path), env, "maac", {"max_steps": 100}) == {"max_steps": 100, "r_dis": -0.5}
     manifest.write_text(json.dumps({"world": {**world, "grip_strength": 2.0}}))
-    with pytest.raises(zoo.HarnessError, match="grip_strength"):
-        zoo.recorded_world(str(tmp_path), env, "maac", {"max_steps": 100})
+    with pytest.raises(HarnessError, match="grip_strength"):
+        runs.recorded_world(str(tmp_path), env, "maac", {"max_steps": 100})
 
 
 def test_validation_callback_keeps_the_best_on_validation_worlds(tmp_path):

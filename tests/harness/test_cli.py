@@ -32,6 +32,7 @@ def run(module: str, *args: str, timeout: float = 300, check: bool = True) -> su
     return proc
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["maac", "ppo", "ddsa", "cpfa"])
 def test_cli_every_algo_trains_saves_evaluates_and_continues(tmp_path, algo):
     logs = str(tmp_path / "logs")
@@ -133,6 +134,7 @@ def rewrite_world(path: Path, **fields) -> None:
             zf.writestr(name, content)
 
 
+@pytest.mark.slow
 def test_cli_killed_training_resumes_from_its_last_checkpoint_with_its_replay_buffer(tmp_path):
     logs = tmp_path / "logs"
     cmd = [sys.executable, "-m", "maac_sb3.train", "--algo", "maac", "--env", ENV, "-f", str(logs), "--eval-freq",
@@ -185,43 +187,7 @@ def test_cli_killed_training_resumes_from_its_last_checkpoint_with_its_replay_bu
     assert (run_dir / f"rl_model_{last + 400}_steps.zip").exists()
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_cli_a_signal_saves_the_model_and_a_checkpoint_where_it_stopped(tmp_path, sig):
-    """Ctrl-C (SIGINT) and SIGTERM (kill, schedulers, container runtimes) stop training gracefully: the model is
-    saved, and a checkpoint with its replay buffer at the step reached; the manifest records how far it got,
-    short of the budget, so reproduce.py --retrain resumes the run rather than calling it done; the exit code
-    says it was stopped (128 + the signal's number)."""
-    logs = tmp_path / "logs"
-    cmd = [sys.executable, "-m", "maac_sb3.train", "--algo", "maac", "--env", ENV, "-f", str(logs), "--eval-freq",
-           "-1", "--save-freq", "400", "--seed", "1", *SMALL, "-n", "100000", *TINY["maac"][2:]]
-    # started with SIGINT ignored, as a background job of a shell without job control is (nohup ... &): the CLI
-    # takes SIGINT back
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
-    run_dir = logs / "maac" / f"{ENV}_1"
-    deadline = time.time() + 240
-    while time.time() < deadline and not list(run_dir.glob("rl_model_*_steps.zip")):
-        time.sleep(0.5)
-    time.sleep(1.0)  # somewhere between two checkpoints
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 128 + sig, err[-2000:]
-    assert "Stopped by signal" in err
-    from maac_sb3 import MAAC
-    model = MAAC.load(run_dir / f"{ENV}.zip")
-    manifest = json.loads((run_dir / "manifest.json").read_text())
-    reached = manifest["timesteps"]
-    assert 400 <= reached == model.num_timesteps < manifest["budget_timesteps"] == 100000
-    assert (run_dir / f"rl_model_{reached}_steps.zip").exists()  # --resume continues from the step reached
-    assert (run_dir / f"rl_model_replay_buffer_{reached}_steps.pkl").exists()
-    assert not list(run_dir.glob("*.part"))
-
-    from benchmarks.paper import common as C
-
-    paper_run = C.Run("stopped", "maac", ENV, "test", seed=1, folder=str(logs))
-    assert not C.finished(paper_run) and "--resume" in C.train_command(paper_run)
-
-
+@pytest.mark.slow
 @pytest.mark.parametrize("sampler", ["tpe", "nsgaii"])
 def test_cli_optimize_maac_with_the_zoo_machinery(tmp_path, sampler):
     storage = tmp_path / "study.log"

@@ -195,7 +195,7 @@ def test_maac_replay_buffer_saves_its_filled_rows_only(tmp_path):
 def test_maac_zip_records_its_world_and_evaluation_reads_it(tmp_path):
     from maac_sb3 import MAAC
     from maac_sb3.common import ForagingVecEnv
-    from maac_sb3.zoo import evaluation_env_kwargs, model_world
+    from maac_sb3.harness.runs import evaluation_env_kwargs, model_world
 
     env = ForagingVecEnv(2, "ForagingSemiClustered-v0", seed=0, n_resources=48, max_steps=50, site_memory=True)
     model = MAAC("MlpPolicy", env, buffer_size=2000, batch_size=32, learning_starts=32)
