@@ -212,6 +212,7 @@ def test_cli_enjoy_records_a_gif(tmp_path):
     assert gif.read_bytes()[:6] in (b"GIF89a", b"GIF87a") and "4 frames" in out
 
 
+@pytest.mark.slow
 def test_cli_user_errors_are_one_line_not_a_traceback(tmp_path):
     logs = str(tmp_path / "logs")
     run("maac_sb3.train", "--algo", "ddsa", "--env", ENV, "-f", logs, "--eval-freq", "-1", *SMALL, "-n", "100")
@@ -257,6 +258,7 @@ def test_cli_compare_published_model_files_with_labels_and_modes(tmp_path):
     assert sorted(p.name for p in MODELS.iterdir()) == before
 
 
+@pytest.mark.slow
 def test_cli_bad_values_damaged_files_and_unwritable_folders_are_one_line(tmp_path):
     """Each as a new user meets it: a value the zoo cannot evaluate, a bad world before any hyperparameter dump, a
     truncated or corrupted MAAC zip, a model of another algorithm, a log folder that cannot be written."""

@@ -15,6 +15,7 @@ from tests.maac.helpers import SMALL_ENV_ID, SMALL_WORLD, collected
 EVAL_SEEDS = np.arange(1000, 1016)
 
 
+@pytest.mark.slow
 def test_maac_learns_to_forage_beyond_random():
     from maac_sb3.common import ForagingVecEnv
     env = ForagingVecEnv(8, SMALL_ENV_ID, seed=0, **SMALL_WORLD)

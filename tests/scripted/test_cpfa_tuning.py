@@ -89,6 +89,7 @@ def test_cpfa_learn_runs_generations_on_shared_seeds_and_logs(tmp_path):
     assert CPFA.load(tmp_path / "best.zip").params == model.params
 
 
+@pytest.mark.slow
 def test_cpfa_study_killed_mid_run_resumes_without_losses_or_duplicates(tmp_path):
     storage, name = str(tmp_path / "ga.log"), "resume"
     proc = worker(storage, name, n_trials=40, seed=0, batch=2, max_steps=150)
