@@ -5,7 +5,7 @@ use (PEP 562): ``from maac_sb3 import MAAC`` brings torch and SB3, while ``impor
 numpy-only CPFA and DDSA) brings neither.
 """
 
-import importlib
+from maac_sb3._lazy import lazy_exports
 
 import mpe_foraging  # noqa: F401  (registers the gymnasium ids)
 
@@ -26,15 +26,4 @@ __all__ = ["CPFA", "DDSA", "MAAC", "MAACPolicy", "MAACReplayBuffer"]
 _SUBPACKAGES = ("common", "maac", "scripted")
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    if name in _SUBPACKAGES:
-        return importlib.import_module(f"{__name__}.{name}")
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(globals(), _EXPORTS, _SUBPACKAGES)

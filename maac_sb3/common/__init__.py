@@ -4,7 +4,7 @@ The names below load on first use (PEP 562), so ``maac_sb3.common.evaluation`` a
 modules can be imported without Stable-Baselines3 (and torch) coming along.
 """
 
-import importlib
+from maac_sb3._lazy import lazy_exports
 
 _EXPORTS = {
     "EnvContractError": "maac_sb3.common.contract",
@@ -17,13 +17,4 @@ _EXPORTS = {
 __all__ = ["EnvContractError", "ForagingVecEnv", "PettingZooVecEnv", "check_spaces", "config_for"]
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)

@@ -16,7 +16,7 @@ The names below load on first use (PEP 562): ``maac_sb3.harness.runs`` and ``alg
 nor rl_zoo3.
 """
 
-import importlib
+from maac_sb3._lazy import lazy_exports
 
 _MODULES = {
     "algorithms": ("ALGORITHMS", "DEFAULT_ACTION_MODE", "NAMES", "Algorithm", "get", "resolve"),
@@ -38,13 +38,4 @@ _EXPORTS = {name: f"{__name__}.{module}" for module, names in _MODULES.items() f
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)
