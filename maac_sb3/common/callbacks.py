@@ -19,6 +19,8 @@ import os
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
+from maac_sb3.common.files import write_whole
+
 METRICS = ("collected", "agent_collisions", "block_collisions", "pickups")
 
 
@@ -73,19 +75,6 @@ class ForagingMetricsCallback(BaseCallback):
                 self.logger.record_mean(f"foraging/agent_{k}_return", float(ret))
             self._returns[i] = 0.0
         return True
-
-
-def write_whole(path: str, write) -> None:
-    """``write(path + ".part")``, then rename it to ``path``: the file appears whole or not at all. A failed write
-    (a full disk, a read-only folder) removes its ``.part`` and raises."""
-    part = path + ".part"
-    try:
-        write(part)
-        os.replace(part, path)
-    except BaseException:
-        if os.path.exists(part):
-            os.remove(part)
-        raise
 
 
 class AtomicCheckpointCallback(CheckpointCallback):

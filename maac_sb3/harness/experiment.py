@@ -151,8 +151,15 @@ class ForagingExperimentManager(ExperimentManager):
     def setup_experiment(self):
         import time
 
+        from mpe_foraging.lookup import world_of, world_record
+
         self._started = time.time()
-        return super().setup_experiment()
+        out = super().setup_experiment()  # (model, saved hyperparameters), or None for -optimize
+        model = out[0] if out is not None else None
+        if model is not None and getattr(model, "world", None) is None and not get(self.algo).scripted:
+            # SB3 saves a model's attributes with it: PPO's zips carry their world as MAAC's do (model_world)
+            model.world = world_record(world_of(model.get_env()))
+        return out
 
     # --- continue / resume ---------------------------------------------------------------------------
     def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv):

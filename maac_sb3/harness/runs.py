@@ -13,6 +13,7 @@ import os
 import re
 
 from maac_sb3.common.evaluation import test_world_kwargs
+from maac_sb3.common.files import write_whole
 from maac_sb3.common.machine import machine  # what a run's numbers depend on; the manifest's
 from maac_sb3.harness.algorithms import get
 from maac_sb3.harness.envs import harness_env_kwargs
@@ -337,8 +338,9 @@ def write_manifest(run_dir: str, algo: str, env_id: str, seed, budget: int, mode
     if world is not None:  # every field of the world it trained in, defaults included (they may change later)
         manifest["world"] = world
     manifest["wall_seconds_total"] = round(sum(s["wall_seconds"] or 0 for s in manifest["segments"]), 1)
-    tmp = path + ".part"  # whole or not at all: a run killed mid-write must still resume
-    with open(tmp, "w") as f:
-        json.dump(manifest, f, indent=1)
-    os.replace(tmp, path)
+    def dump(part: str) -> None:
+        with open(part, "w") as f:
+            json.dump(manifest, f, indent=1)
+
+    write_whole(path, dump)  # whole or not at all: a run killed mid-write must still resume
     return manifest

@@ -41,6 +41,9 @@ def test_cli_every_algo_trains_saves_evaluates_and_continues(tmp_path, algo):
     run_dir = Path(logs) / algo / f"{ENV}_1"
     assert (run_dir / f"{ENV}.zip").exists()
     assert (run_dir / ENV / "config.yml").exists() and (run_dir / ENV / "command.txt").exists()
+    from maac_sb3.harness import model_world  # every model zip carries the whole world it trained in
+
+    assert model_world(str(run_dir / f"{ENV}.zip"))["max_steps"] == 50
     out = run("maac_sb3.evaluate", "--algo", algo, "-f", logs, "--env", ENV, "--episodes", "2", "--max-steps", "100",
               "--no-progress").stdout
     assert "| step |" in out and "agent-agent collisions" in out
@@ -306,7 +309,7 @@ def test_a_checkpoint_on_a_full_disk_leaves_no_part_file(tmp_path):
     """A write that fails (a full disk) removes its .part and raises; the checkpoint before it stays whole."""
     import errno
 
-    from maac_sb3.common.callbacks import write_whole
+    from maac_sb3.common.files import write_whole
 
     def full_disk(path):
         with open(path, "wb") as f:
