@@ -71,3 +71,15 @@ def test_every_readme_cli_line_works_as_written(tmp_path):
                                       f"{proc.stderr[-3000:]}")
     assert sorted(p.name for p in MODELS.iterdir()) == before  # nothing written beside the committed models
     assert list((tmp_path / "logs" / "eval").glob("evaluation_*.json"))
+
+
+def readme_python_blocks() -> list[str]:
+    return re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+
+
+@pytest.mark.parametrize("index", range(len(readme_python_blocks())))
+def test_every_readme_python_block_runs_on_its_own(tmp_path, index):
+    """Each block in a fresh interpreter, as a reader pastes it (a training budget cut to a few hundred steps)."""
+    code = readme_python_blocks()[index].replace("model.learn(200_000", "model.learn(600")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, f"README python block {index + 1} failed:\n{code}\n{proc.stderr[-3000:]}"
