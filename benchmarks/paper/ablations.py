@@ -31,6 +31,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import subprocess
 from dataclasses import dataclass
@@ -206,6 +207,16 @@ def grid_rows(episodes: int, remeasure: bool = False) -> list[dict]:
     return rows
 
 
+def hyperparameters(model) -> dict:
+    """A MAAC model's training hyperparameters, JSON-able (what its zip holds besides the weights)."""
+    keys = ("learning_rate", "critic_learning_rate", "buffer_size", "learning_starts", "batch_size", "tau", "gamma",
+            "gradient_steps", "steps_per_update", "reward_scale", "attention_reg", "policy_reg",
+            "critic_max_grad_norm", "policy_max_grad_norm", "normalize_rewards", "policy_gradient", "n_envs",
+            "num_timesteps", "seed")
+    out = {k: getattr(model, k) for k in keys if hasattr(model, k)}
+    return json.loads(json.dumps(out, default=str))
+
+
 def snapshots_dir() -> Path:
     return C.MODELS / "grid"
 
@@ -227,9 +238,15 @@ def snapshot(name: str, marks: set[int]) -> None:
     for mark in marks:
         path = folder / f"{name}_{mark}.pt"
         if mark in found and not path.exists():
-            save_policy_snapshot(MAAC.load(found[mark], device="cpu"), str(path), run=name, transitions=mark,
-                                 env=ENV, env_kwargs=list(run.env_kwargs), params=list(run.params), seed=run.seed,
-                                 test_world=test_world(run))
+            model = MAAC.load(found[mark], device="cpu")
+            manifest = found[mark].parent / "manifest.json"
+            # the run's whole record travels with its snapshot: the world it trained in (every field), its
+            # hyperparameters and its manifest (commands, seeds, budgets, wall time, machine)
+            save_policy_snapshot(model, str(path), run=name, transitions=mark, env=ENV,
+                                 env_kwargs=list(run.env_kwargs), params=list(run.params), seed=run.seed,
+                                 test_world=test_world(run), world=getattr(model, "world", None),
+                                 hyperparameters=hyperparameters(model),
+                                 manifest=json.loads(manifest.read_text()) if manifest.exists() else None)
 
 
 def grid_report(episodes: int, remeasure: bool = False) -> str:
