@@ -17,9 +17,10 @@ import numpy as np
 
 from maac_sb3.common.evaluation import seed_worlds
 from maac_sb3.common.vec_env import ForagingVecEnv
-from maac_sb3.evaluate import DEFAULT_SEED, parse_env_kwargs
+from maac_sb3.evaluate import DEFAULT_SEED, parse_env_kwargs, world_change
 from maac_sb3.harness import (NAMES, check_env_id, check_model_fits, evaluation_env_kwargs, find_model,
-                              load_for_predict, user_errors)
+                              load_for_predict, trained_world, user_errors)
+from mpe_foraging.lookup import config_for
 
 
 def record(model, env: ForagingVecEnv, seed: int, every: int = 1, on_frame=None) -> tuple[list[np.ndarray], dict]:
@@ -76,6 +77,9 @@ def main(argv: list[str] | None = None) -> None:
         kwargs = evaluation_env_kwargs(args.algo, run_dir, env_id, parse_env_kwargs(args.env_kwargs),
                                        args.max_steps, path)
         model = load_for_predict(args.algo, path)
+        world = config_for(env_id, **kwargs)
+        print(f"{args.algo} ({path}): in {world.n_resources} resources, {world.max_steps} steps, "
+              f"{world_change(trained_world(run_dir, env_id, path), world)}")
         if args.gif:
             env = ForagingVecEnv(1, env_id, render_mode="rgb_array", render_size=args.size, **kwargs)
             check_model_fits(args.algo, model, env)
