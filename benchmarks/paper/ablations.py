@@ -26,6 +26,9 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
     for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n96_spu200 n48 n48_len200_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --grid-only
+
+Then training seeds 1 and 2 of the rows that lead (``<row>_s1``, ``<row>_s2``: n48_spu200 and
+n48_spu200_site so far); the table adds each group's mean over its seeds, with a 95 % CI over the seeds.
 """
 
 from __future__ import annotations
@@ -91,6 +94,17 @@ ABLATIONS = {
     "n48_len200_spu200": grid("48 training resources, 200-step training episodes (the paper code's 48-resource run), "
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }
+# training seeds 1 and 2 of the rows that lead, so a difference counts only beyond the spread between seeds
+for _base in ("n48_spu200", "n48_spu200_site"):
+    for _seed in (1, 2):
+        _a = ABLATIONS[_base]
+        ABLATIONS[f"{_base}_s{_seed}"] = Ablation(f"{_a.note}; training seed {_seed}", env_kwargs=_a.env_kwargs,
+                                                  params=_a.params, seed=_seed, budget=_a.budget, grid=True)
+
+
+def seed_group(name: str) -> str:
+    """The row a seed row repeats: ``n48_spu200_s2`` -> ``n48_spu200`` (a row without a suffix is seed 0)."""
+    return re.sub(r"_s\d+$", "", name)
 
 
 def ablation_run(name: str) -> C.Run:
@@ -249,6 +263,29 @@ def snapshot(name: str, marks: set[int]) -> None:
                                  manifest=json.loads(manifest.read_text()) if manifest.exists() else None)
 
 
+def seeds_table(by_run: dict[str, list[dict]]) -> list[str]:
+    """Rows trained with more than one seed: each seed's best-on-validation checkpoint on the test worlds, and their
+    mean with a 95 % CI over training seeds (Student t over the seeds' means, so it holds the spread between seeds
+    and, through each mean, the test episodes')."""
+    groups: dict[str, list[tuple[int, dict]]] = {}
+    for name, rs in by_run.items():
+        best = max(rs, key=lambda r: float(r["validation"]))
+        groups.setdefault(seed_group(name), []).append((ABLATIONS[name].seed, best))
+    groups = {g: sorted(v, key=lambda x: x[0]) for g, v in groups.items() if len(v) > 1}
+    if not groups:
+        return []
+    lines = ["", "Over training seeds (each seed's best on validation, test worlds; mean ± 95 % CI over the seeds):",
+             "", "| run | seeds | argmax by 1000, per seed | argmax by 1000 | sampled by 1000, per seed | "
+             "sampled by 1000 |", "|---|---:|---|---:|---|---:|"]
+    for group, seeded in groups.items():
+        cells = []
+        for key in ("argmax_at_1000", "sampled_at_1000"):
+            values = [float(best[key]) for _, best in seeded]
+            cells += [", ".join(f"{v:.1f}" for v in values), C.pm(values)]
+        lines.append(f"| {group} | {', '.join(str(seed) for seed, _ in seeded)} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def grid_report(episodes: int, remeasure: bool = False) -> str:
     """The training-world grid: each run's test score at every 100k checkpoint, and its best-on-validation and last
     checkpoints side by side. Writes ablation_grid.{md,csv}."""
@@ -278,6 +315,7 @@ def grid_report(episodes: int, remeasure: bool = False) -> str:
                      f"{cell(best, 'validation')} | {cell(best, 'argmax_at_1000')} | {cell(best, 'sampled_at_1000')} | "
                      f"{cell(last, 'argmax_at_1000')} ({int(last['transitions']) // 1000}k) | "
                      f"{cell(last, 'sampled_at_1000')} | {cell(best, 'sampled_agent_collisions')} |")
+    lines += seeds_table(by_run)
     if any(r.get("kept") for r in rows):
         lines += ["", "Rows whose checkpoints are no longer on disk are kept from the committed ablation_grid.csv."]
     lines += ["", "Train a row: `python benchmarks/paper/ablations.py --train NAME` (the command it runs is printed)."]
