@@ -91,6 +91,9 @@ ABLATIONS = {
     "n48_spu200_site": grid("the centre plus site memory: each robot observes its last pick-up site and how rich it "
                             "was (world option site_memory; tested with it too)", "n_resources:48",
                             "site_memory:True"),
+    "n48_spu200_team": grid("the centre plus the team map: each robot observes the visited fraction of the ground "
+                            "around it (world option team_map; tested with it too)", "n_resources:48",
+                            "team_map:True"),
     "n48_len200_spu200": grid("48 training resources, 200-step training episodes (the paper code's 48-resource run), "
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }

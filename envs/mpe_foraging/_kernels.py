@@ -17,7 +17,9 @@ P_DT, P_DAMP, P_INV_MASS, P_ACCEL, P_VMAX, P_CF, P_MARGIN = 0, 1, 2, 3, 4, 5, 6
 P_R_AGENT, P_R_BLOCK, P_WALL, P_DEPOSIT, P_PICKUP, P_SENSE = 7, 8, 9, 10, 11, 12
 P_R_COLL, P_R_DIS, P_R_HOLD, P_R_DEP, P_HOLD_MODE, P_SHARE = 13, 14, 15, 16, 17, 18
 P_MAX_STEPS, P_INTERVAL, P_SITE = 19, 20, 21
-N_PARAMS = 22
+P_TEAM, P_TEAM_CELL, P_HALF_SIZE = 22, 23, 24
+N_PARAMS = 25
+TEAM_ENTRIES = 8  # the visited fraction of each of the 8 blocks of 3 x 3 map cells around an agent's own
 
 SENTINEL = np.float32(1.0e4)  # ground position of a resource that is carried or collected
 _HALF_SENTINEL = np.float32(0.5e4)
@@ -198,9 +200,46 @@ def _insert_nearest(tk_d, tk_i, count, cap, d, idx):
     return count
 
 
+@njit(inline="always")
+def _map_cell(x, half, cell, G):
+    """The team map's cell index of coordinate ``x`` (cells of ``cell`` m from -half, clamped to the map)."""
+    k = int(np.floor((x + half) / cell))
+    return min(max(k, 0), G - 1)
+
+
+@njit(inline="always")
+def _observe_team(p, visited, w, i, px, py, obs, o_team):
+    """The visited fraction of the 8 blocks of 3 x 3 cells around agent i's own cell (south-west to north-east,
+    row by row); a block wholly outside the map counts as visited (nothing to search there)."""
+    G = visited.shape[1]
+    half = p[P_HALF_SIZE]
+    cell = p[P_TEAM_CELL]
+    cx = _map_cell(px, half, cell, G)
+    cy = _map_cell(py, half, cell, G)
+    k = 0
+    for by in range(-1, 2):
+        for bx in range(-1, 2):
+            if bx == 0 and by == 0:
+                continue
+            n_in = 0
+            n_vis = 0
+            for v in range(-1, 2):
+                gy = cy + 3 * by + v
+                if gy < 0 or gy >= G:
+                    continue
+                for u in range(-1, 2):
+                    gx = cx + 3 * bx + u
+                    if gx < 0 or gx >= G:
+                        continue
+                    n_in += 1
+                    n_vis += visited[w, gx, gy]
+            obs[w, i, o_team + k] = _ONE if n_in == 0 else np.float32(n_vis) / np.float32(n_in)
+            k += 1
+
+
 @njit(inline="always", fastmath=True)
-def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, obs, tk_d, tk_i, d2, cand,
-                   ncand, dsh, dag):
+def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, obs, tk_d, tk_i, d2,
+                   cand, ncand, dsh, dag):
     """Write obs (N, D) of one world from the candidate lists (resources carried since d2 was computed
     carry the sentinel and are skipped)."""
     N = pos.shape[1]
@@ -212,6 +251,8 @@ def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site
     o_blk = o_res + 3 * n_obs_res
     o_site = o_blk + 3 * n_obs_blk
     use_site = p[P_SITE] > _HALF
+    o_team = o_site + (4 if use_site else 0)
+    use_team = p[P_TEAM] > _HALF
     for i in range(N):
         for j in range(i, N):
             dx = pos[w, j, 0] - pos[w, i, 0]
@@ -281,9 +322,12 @@ def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site
             obs[w, i, o_site + 1] = site[w, i, 1] - py
             obs[w, i, o_site + 2] = _ONE
             obs[w, i, o_site + 3] = site[w, i, 3]
+        # where the team has been: the visited fraction of the ground around it
+        if use_team:
+            _observe_team(p, visited, w, i, px, py, obs, o_team)
 
 
-def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, obs, dmin):
+def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, visited, obs, dmin):
     B = pos.shape[0]
     N = pos.shape[1]
     M = res.shape[2]
@@ -304,17 +348,17 @@ def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, o
             for i in range(N):
                 dmin[w, i] = best[i]
             _candidates(d2, s2, share, cand, ncand, dsh)
-            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, obs, tk_d, tk_i, d2, cand,
-                           ncand, dsh, dag)
+            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, obs, tk_d, tk_i,
+                           d2, cand, ncand, dsh, dag)
 
 
 def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
-                pos, vel, held, res, res_status, blocks, site, contact_aa, contact_ab, counters, collected_at,
+                pos, vel, held, res, res_status, blocks, site, visited, contact_aa, contact_ab, counters, collected_at,
                 obs, rewards, done_flags, step_events):
     """One step of every world, in place.
 
     site (B, N, 4) float32: each agent's last pick-up site x, y, known (0/1) and the other ground resources
-    it sensed there. counters (B, 5) int32: step, collected, pickups, agent_collisions, block_collisions.
+    it sensed there. visited (B, G, G) uint8: the team map, 1 where an agent's centre has been this episode. counters (B, 5) int32: step, collected, pickups, agent_collisions, block_collisions.
     done_flags (B, 2) bool: terminated, truncated. step_events (B, 2) int32: pick-ups, deposits this step.
     """
     B = pos.shape[0]
@@ -341,6 +385,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
     cand_r = max(p[P_SENSE], p[P_PICKUP] + vmax * dt + np.float32(1e-4))
     cand_r2 = cand_r * cand_r
     sense2 = p[P_SENSE] * p[P_SENSE]
+    use_team = p[P_TEAM] > _HALF
+    G = visited.shape[1]
     n_chunks = (B + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
         force = np.empty((N, 2), np.float32)
@@ -436,6 +482,9 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                 pos[w, i, 1] = y
                 vel[w, i, 0] = vx
                 vel[w, i, 1] = vy
+                if use_team:  # the team map: this agent has been here
+                    visited[w, _map_cell(x, p[P_HALF_SIZE], p[P_TEAM_CELL], G),
+                            _map_cell(y, p[P_HALF_SIZE], p[P_TEAM_CELL], G)] = 1
             # ---- deposit, then pick-up; both decided on the holding state at the start of the step ----
             n_dep = 0
             n_pick = 0
@@ -513,8 +562,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                             n_ab += 1
                     contact_ab[w, i, b] = touching
             # ---- observation on the new state; reward (eq. 5 and 6) ----
-            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, obs, tk_d, tk_i, d2,
-                           cand, ncand, dsh, dag)
+            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, obs, tk_d, tk_i,
+                           d2, cand, ncand, dsh, dag)
             n_holding = 0
             for i in range(N):
                 if held[w, i] >= 0:

@@ -66,6 +66,8 @@ class ForagingConfig:
     n_observed_blocks: int = 3  # nearest blocks within sensing (zeros where none)
     share_detections: bool = False  # paper: agents pass each other what they detect
     site_memory: bool = False  # beyond the paper: each agent observes where it last picked up, and how rich it was
+    team_map: bool = False  # beyond the paper: each agent observes how much of the ground around it the team visited
+    team_map_cell_m: float = 0.5  # the visited map's cell; each of the 8 neighbouring blocks is 3 x 3 cells
     # --- reward (paper eq. 5 and 6) -------------------------------------------------------------------
     r_coll: float = -3.0
     r_dis: float = -0.1  # per m: the paper's -0.5 per MPE unit of distance (1 unit = 5 m), as its code computes it
@@ -101,7 +103,8 @@ class ForagingConfig:
                 _fail(name, getattr(self, name), f"one of {', '.join(allowed)}")
         positive = ("arena_half_size_m", "nest_radius_m", "resource_radius_m", "agent_radius_m",
                     "block_radius_m", "pile_spacing_m", "dt_s", "agent_mass_kg", "accel_m_s2",
-                    "contact_margin_m", "max_speed_per_step_m", "sensing_radius_m", "block_region_half_m")
+                    "contact_margin_m", "max_speed_per_step_m", "sensing_radius_m", "block_region_half_m",
+                    "team_map_cell_m")
         for name in positive:
             if getattr(self, name) <= 0:
                 _fail(name, getattr(self, name), "must be > 0")

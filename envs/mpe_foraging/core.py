@@ -23,6 +23,7 @@ The core never resets a world by itself: the views do, so each owns its seeding 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,6 +59,7 @@ class WorldState:
     res_status: np.ndarray  # (B, M) int8
     blocks: np.ndarray  # (B, K, 2) float32
     site: np.ndarray  # (B, N, 4) float32: last pick-up site x, y, known, other resources sensed there
+    visited: np.ndarray  # (B, G, G) uint8: the team map (team_map), 1 where an agent's centre has been; G = 1 when off
     contact_aa: np.ndarray  # (B, N, N) bool, upper triangle used
     contact_ab: np.ndarray  # (B, N, K) bool
     counters: np.ndarray  # (B, 5) int32
@@ -74,6 +76,7 @@ class WorldState:
             res_status=np.zeros((B, M), np.int8),
             blocks=np.zeros((B, Kb, 2), np.float32),
             site=np.zeros((B, N, 4), np.float32),
+            visited=np.zeros((B, *(team_map_size(config),) * 2), np.uint8),
             contact_aa=np.zeros((B, N, N), np.bool_),
             contact_ab=np.zeros((B, N, Kb), np.bool_),
             counters=np.zeros((B, len(COUNTERS)), np.int32),
@@ -134,7 +137,22 @@ def kernel_params(config: ForagingConfig) -> np.ndarray:
     p[K.P_MAX_STEPS] = config.max_steps
     p[K.P_INTERVAL] = config.metrics_interval
     p[K.P_SITE] = 1.0 if config.site_memory else 0.0
+    p[K.P_TEAM] = 1.0 if config.team_map else 0.0
+    p[K.P_TEAM_CELL] = config.team_map_cell_m
+    p[K.P_HALF_SIZE] = config.arena_half_size_m
     return p
+
+
+def team_map_size(config: ForagingConfig) -> int:
+    """Cells per side of the team map: the arena in cells of ``team_map_cell_m`` (1 when the map is off)."""
+    return int(math.ceil(2 * config.arena_half_size_m / config.team_map_cell_m - 1e-9)) if config.team_map else 1
+
+
+def map_cells(config: ForagingConfig, xy: np.ndarray) -> np.ndarray:
+    """The team map's (column, row) cell of each position ``xy`` (..., 2), as the kernels compute it."""
+    G = team_map_size(config)
+    half, cell = np.float32(config.arena_half_size_m), np.float32(config.team_map_cell_m)
+    return np.clip(np.floor((np.asarray(xy, np.float32) + half) / cell).astype(np.int64), 0, G - 1)
 
 
 def reset_worlds(config: ForagingConfig, state: WorldState, layout_seeds, idx=None) -> None:
@@ -151,6 +169,11 @@ def reset_worlds(config: ForagingConfig, state: WorldState, layout_seeds, idx=No
     state.res_status[idx] = 0
     state.blocks[idx] = blocks
     state.site[idx] = 0.0
+    state.visited[idx] = 0
+    if config.team_map:  # the start ring is where the team has been
+        cells = map_cells(config, state.pos[idx])
+        for k, w in enumerate(idx):
+            state.visited[w, cells[k, :, 0], cells[k, :, 1]] = 1
     state.contact_aa[idx] = False
     state.contact_ab[idx] = False
     state.counters[idx] = 0
@@ -195,7 +218,7 @@ class ForagingWorld:
         """Recompute the observation of every world from the current state into the obs buffer."""
         s = self.state
         self._observe_kernel(self.params, self.layout.n_resources, self.layout.n_blocks, s.pos, s.vel, s.held,
-                             s.res_xy, s.blocks, s.site, self.obs, self._dmin)
+                             s.res_xy, s.blocks, s.site, s.visited, self.obs, self._dmin)
         return self.obs
 
     def check_actions(self, actions) -> np.ndarray:
@@ -232,7 +255,7 @@ class ForagingWorld:
         act_d = self._no_discrete if self.velocity_actions else act
         act_v = act if self.velocity_actions else self._no_velocity
         self._step_kernel(self.params, self.layout.n_resources, self.layout.n_blocks, self.velocity_actions,
-                          act_d, act_v, s.pos, s.vel, s.held, s.res_xy, s.res_status, s.blocks, s.site, s.contact_aa,
+                          act_d, act_v, s.pos, s.vel, s.held, s.res_xy, s.res_status, s.blocks, s.site, s.visited, s.contact_aa,
                           s.contact_ab, s.counters, s.collected_at, self.obs, self.rewards, self._done,
                           self._events)
         return StepResult(self.obs, self.rewards, self._done[:, 0], self._done[:, 1], self._events[:, 0],

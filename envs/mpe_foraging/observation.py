@@ -12,7 +12,11 @@ Agent i observes, in this order (metres, m/s, flags in {0, 1}):
   of their centre, nearest first, zero-padded (all zeros in worlds without blocks);
 * ``site`` (4, only with ``site_memory``): its last pick-up site as (dx, dy, known, richness): the offset to
   where it last picked up a resource, 1 once it has picked one up, and how many other resources on the ground
-  it sensed at that moment, up to 20 (CPFA's site fidelity, to be learned); all zeros before its first pick-up.
+  it sensed at that moment, up to 20 (CPFA's site fidelity, to be learned); all zeros before its first pick-up;
+* ``team`` (8, only with ``team_map``): where the team has been: the arena is a map of ``team_map_cell_m``
+  cells, a cell counts as visited once any agent's centre has been in it this episode (the start ring from the
+  start), and the entries are the visited fraction of each of the 8 blocks of 3 x 3 cells around the agent's own
+  cell, south-west to north-east row by row (a block wholly outside the arena counts as visited).
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ ENTRY = 3  # (dx, dy, flag) for every listed entity
 
 
 SITE_ENTRIES = 4  # dx, dy, known, richness
+TEAM_ENTRIES = 8  # the visited fraction of the 8 neighbouring blocks
+TEAM_NAMES = ("team_sw", "team_s", "team_se", "team_w", "team_e", "team_nw", "team_n", "team_ne")
 
 
 @dataclass(frozen=True)
@@ -35,10 +41,12 @@ class ObservationLayout:
     n_resources: int
     n_blocks: int
     site_memory: bool = False
+    team_map: bool = False
 
     @classmethod
     def from_config(cls, config: ForagingConfig) -> "ObservationLayout":
-        return cls(config.n_agents, config.n_observed_resources, config.n_observed_blocks, config.site_memory)
+        return cls(config.n_agents, config.n_observed_resources, config.n_observed_blocks, config.site_memory,
+                   config.team_map)
 
     # offsets ------------------------------------------------------------------------------------------
     @property
@@ -73,8 +81,13 @@ class ObservationLayout:
         return slice(start, start + (SITE_ENTRIES if self.site_memory else 0))
 
     @property
+    def team(self) -> slice:
+        start = self.site.stop
+        return slice(start, start + (TEAM_ENTRIES if self.team_map else 0))
+
+    @property
     def dim(self) -> int:
-        return self.site.stop
+        return self.team.stop
 
     # views --------------------------------------------------------------------------------------------
     def other_agents(self, obs: np.ndarray) -> np.ndarray:
@@ -98,4 +111,6 @@ class ObservationLayout:
                 out += [f"{prefix}{k}_dx", f"{prefix}{k}_dy", f"{prefix}{k}_{flag}"]
         if self.site_memory:
             out += ["site_dx", "site_dy", "site_known", "site_richness"]
+        if self.team_map:
+            out += list(TEAM_NAMES)
         return out

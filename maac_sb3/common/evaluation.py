@@ -25,7 +25,8 @@ if TYPE_CHECKING:  # the VecEnv brings SB3 and torch: run_episodes imports it wh
 # count, blocks, arena, episode length, reward), is the test env id's: a model is tested in 1000-step episodes
 # on the paper's 256 resources whatever world it trained in.
 ROBOT_FIELDS = ("n_agents", "agent_radius_m", "agent_mass_kg", "accel_m_s2", "action_mode", "max_speed_per_step_m",
-                "sensing_radius_m", "n_observed_resources", "n_observed_blocks", "share_detections", "site_memory")
+                "sensing_radius_m", "n_observed_resources", "n_observed_blocks", "share_detections", "site_memory",
+                "team_map", "team_map_cell_m")
 
 
 def test_world_kwargs(train_kwargs: dict | None) -> dict:

@@ -45,9 +45,31 @@ def move_past_blocks(x, d, v, blocks, reach, skin=1e-5):
     return x, v
 
 
-def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks, site=None):
+def map_cell(cfg: ForagingConfig, xy) -> np.ndarray:
+    """The team map cell (column, row) of positions ``xy`` (..., 2): cells of team_map_cell_m from -half."""
+    G = int(np.ceil(2 * cfg.arena_half_size_m / cfg.team_map_cell_m - 1e-9))
+    return np.clip(np.floor((np.asarray(xy) + cfg.arena_half_size_m) / cfg.team_map_cell_m).astype(int), 0, G - 1)
+
+
+def team_fractions(cfg: ForagingConfig, visited, xy) -> list[float]:
+    """The visited fraction of the 8 blocks of 3 x 3 cells around the cell of ``xy``, south-west to north-east."""
+    G = visited.shape[0]
+    cx, cy = map_cell(cfg, xy)
+    out = []
+    for by in (-1, 0, 1):
+        for bx in (-1, 0, 1):
+            if bx == by == 0:
+                continue
+            cells = [(cx + 3 * bx + u, cy + 3 * by + v) for u in (-1, 0, 1) for v in (-1, 0, 1)]
+            inside = [(gx, gy) for gx, gy in cells if 0 <= gx < G and 0 <= gy < G]
+            out.append(np.mean([visited[gx, gy] for gx, gy in inside]) if inside else 1.0)
+    return out
+
+
+def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks, site=None, visited=None):
     """(N, D) observation and (N,) distance to the nearest ground resource (nan when none) of one world;
-    ``site`` (N, 4): the agents' last pick-up sites (x, y, known, richness), observed with site_memory."""
+    ``site`` (N, 4): the agents' last pick-up sites (x, y, known, richness), observed with site_memory;
+    ``visited`` (G, G): the team map, observed with team_map."""
     N = cfg.n_agents
     rows = []
     ground = res_pos[:, 0] < SENTINEL / 2
@@ -86,7 +108,8 @@ def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks, site=None):
         if cfg.site_memory:
             known = site is not None and site[i, 2] > 0.5
             mem = [site[i, 0] - pos[i, 0], site[i, 1] - pos[i, 1], 1.0, site[i, 3]] if known else [0.0] * 4
-        rows.append(np.concatenate([own, agents, resources.ravel(), blk.ravel(), mem]))
+        team = team_fractions(cfg, visited, pos[i]) if cfg.team_map else []
+        rows.append(np.concatenate([own, agents, resources.ravel(), blk.ravel(), mem, team]))
     return np.array(rows), nearest
 
 
@@ -141,6 +164,9 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
             pos[hi, ax], pos[lo, ax] = lim, -lim
             vel[hi, ax] = np.minimum(vel[hi, ax], 0)
             vel[lo, ax] = np.maximum(vel[lo, ax], 0)
+        if cfg.team_map:  # every agent marks the cell it has moved to
+            cells = map_cell(cfg, pos)
+            s.visited[b, cells[:, 0], cells[:, 1]] = 1
         # deposit then pick-up, on the holding state at the start of the step
         held0 = s.held[b].copy()
         res = s.res_pos[b].astype(np.float64)
@@ -186,7 +212,7 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
                 overl[i] += touching
                 n_ab += touching and not s.contact_ab[b, i, q]
                 s.contact_ab[b, i, q] = touching
-        obs, nearest = observe(cfg, pos, vel, s.held[b], res, blocks, s.site[b].astype(np.float64))
+        obs, nearest = observe(cfg, pos, vel, s.held[b], res, blocks, s.site[b].astype(np.float64), s.visited[b])
         holding = s.held[b] >= 0
         H = holding.sum() if cfg.hold_reward == "holding" else n_pick
         dist = np.where(holding, np.linalg.norm(pos, axis=1), np.nan_to_num(nearest, nan=0.0))
@@ -217,5 +243,5 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
 def reference_observe(cfg: ForagingConfig, state: WorldState) -> np.ndarray:
     return np.array([observe(cfg, state.pos[b].astype(np.float64), state.vel[b].astype(np.float64), state.held[b],
                              state.res_pos[b].astype(np.float64), state.blocks[b].astype(np.float64),
-                             state.site[b].astype(np.float64))[0]
+                             state.site[b].astype(np.float64), state.visited[b])[0]
                      for b in range(state.n_worlds)])

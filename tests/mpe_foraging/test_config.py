@@ -39,6 +39,8 @@ BAD = {
     "n_observed_blocks": -1,
     "share_detections": "yes",
     "site_memory": 1,
+    "team_map": 1,
+    "team_map_cell_m": 0.0,
     "r_coll": float("nan"),
     "r_dis": float("inf"),
     "r_hold": "5",

@@ -135,6 +135,32 @@ def test_site_memory_observes_the_last_pickup_site_and_its_richness():
     assert make_config().site_memory is False  # off by default: the paper's observation
 
 
+def test_team_map_observes_the_visited_fraction_around_each_agent():
+    # 0.5 m cells on the default 10 m arena (20 x 20); agent 0 at (0.25, 0.25) is in cell (10, 10), agent 1 at
+    # (1.75, 0.25) in cell (13, 10): the middle of the block east of agent 0's (columns 12-14, rows 9-11)
+    w = scene([[0.25, 0.25], [1.75, 0.25], [-4.9, -4.9]], resources=[[3.0, 3.0]], contact_force=0.0, team_map=True)
+    L = w.layout
+    assert L.dim == L.blocks.stop + 8 and L.names()[-8:] == ["team_sw", "team_s", "team_se", "team_w", "team_e",
+                                                            "team_nw", "team_n", "team_ne"]
+    s = w.state
+    assert s.visited.shape == (1, 20, 20)
+    s.visited[0] = 0
+    s.visited[0, 13, 10] = 1  # agent 1's cell
+    s.visited[0, 9, 13] = s.visited[0, 11, 13] = 1  # two cells of the block north of agent 0's (rows 12-14)
+    obs = w.observe()
+    np.testing.assert_allclose(obs[0, 0, L.team], [0, 0, 0, 0, 1 / 9, 0, 2 / 9, 0], atol=1e-7)
+    # agent 2 in the corner cell (0, 0): the blocks to its south and west lie outside the arena and count as
+    # visited; those east and north are 2 of their 3 rows and columns inside (6 cells), the north-east one 9
+    np.testing.assert_allclose(obs[0, 2, L.team], [1, 1, 1, 1, 0, 1, 0, 0], atol=1e-7)
+    # moving marks the cells the agents reach; a reset clears the map and marks the start ring only
+    run(w, PX, 3)
+    assert s.visited[0].sum() >= 5
+    w.reset([1])
+    cells = np.floor((s.pos[0] + 5.0) / 0.5).astype(int)
+    assert s.visited[0].sum() == len({tuple(c) for c in cells}) and np.all(s.visited[0, cells[:, 0], cells[:, 1]])
+    assert make_config().team_map is False  # off by default: the paper's observation
+
+
 # -------------------------------------------------------------------------------------------- reward
 def test_reward_hand_computed_empty_and_holding():
     # agent 0 empty, nearest resource 0.5 m away; agent 1 holding at 3 m from the nest; no contacts
@@ -285,6 +311,7 @@ def _compare(cfg, worlds=16, steps=120, seed=0):
             np.testing.assert_array_equal(w.state.contact_aa, s_ref.contact_aa)
             np.testing.assert_array_equal(w.state.contact_ab, s_ref.contact_ab)
             np.testing.assert_allclose(w.state.site, s_ref.site, atol=2e-5)
+            np.testing.assert_array_equal(w.state.visited, s_ref.visited)
             np.testing.assert_allclose(w.state.pos, s_ref.pos, atol=2e-5)
             np.testing.assert_allclose(w.state.vel, s_ref.vel, atol=2e-4)
             np.testing.assert_allclose(_canonical(cfg, res.obs), _canonical(cfg, ref[1]), atol=5e-5)
@@ -306,8 +333,8 @@ def test_kernel_matches_reference_semi_clustered():
 def test_kernel_matches_reference_dense_with_blocks_and_sharing():
     # a small crowded world: many pick-ups, deposits, contacts and sensed blocks
     cfg = make_config(layout="clustered", n_resources=64, n_blocks=6, arena_half_size_m=2.4, nest_radius_m=0.3,
-                      block_region_half_m=1.6, share_detections=True, site_memory=True, max_steps=40,
-                      metrics_interval=10)
+                      block_region_half_m=1.6, share_detections=True, site_memory=True, team_map=True,
+                      max_steps=40, metrics_interval=10)
     picks, deps = _compare(cfg, worlds=8, steps=80)
     assert picks > 10 and deps > 0
 
