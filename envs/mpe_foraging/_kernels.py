@@ -358,7 +358,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
     """One step of every world, in place.
 
     site (B, N, 4) float32: each agent's last pick-up site x, y, known (0/1) and the other ground resources
-    it sensed there. visited (B, G, G) uint8: the team map, 1 where an agent's centre has been this episode. counters (B, 5) int32: step, collected, pickups, agent_collisions, block_collisions.
+    it sensed there. visited (B, G, G) uint8: the team map, 1 where an agent's centre has been this episode.
+    counters (B, 5) int32: step, collected, pickups, agent_collisions, block_collisions.
     done_flags (B, 2) bool: terminated, truncated. step_events (B, 2) int32: pick-ups, deposits this step.
     """
     B = pos.shape[0]

@@ -255,8 +255,8 @@ class ForagingWorld:
         act_d = self._no_discrete if self.velocity_actions else act
         act_v = act if self.velocity_actions else self._no_velocity
         self._step_kernel(self.params, self.layout.n_resources, self.layout.n_blocks, self.velocity_actions,
-                          act_d, act_v, s.pos, s.vel, s.held, s.res_xy, s.res_status, s.blocks, s.site, s.visited, s.contact_aa,
-                          s.contact_ab, s.counters, s.collected_at, self.obs, self.rewards, self._done,
+                          act_d, act_v, s.pos, s.vel, s.held, s.res_xy, s.res_status, s.blocks, s.site, s.visited,
+                          s.contact_aa, s.contact_ab, s.counters, s.collected_at, self.obs, self.rewards, self._done,
                           self._events)
         return StepResult(self.obs, self.rewards, self._done[:, 0], self._done[:, 1], self._events[:, 0],
                           self._events[:, 1])
