@@ -14,8 +14,10 @@ default: &paper
   n_timesteps: 3500000
   policy: MlpPolicy
   n_envs: 12
-  env_kwargs:
+  env_kwargs:                # the world it trains in (validated and tested in the paper's: 256 resources, 1000 steps)
     max_steps: 100           # the paper trains on 100-step episodes and tests on 1000
+    n_resources: 256         # the paper's code trained on fewer (36, 48, 106); the grid that picks ours is running
+                             # (docs/results.md §5: benchmarks/paper/ablations.py --grid-only)
   learning_rate: 0.001       # pi_lr
   buffer_size: 1000000       # buffer_length
   learning_starts: 1024      # updates begin once batch_size transitions are stored

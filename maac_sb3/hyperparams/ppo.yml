@@ -6,8 +6,9 @@ default: &ppo
   n_timesteps: 21000000
   policy: MlpPolicy
   n_envs: 8
-  env_kwargs:
+  env_kwargs:                # the world it trains in (tested in the paper's: 256 resources, 1000 steps)
     max_steps: 100
+    n_resources: 256
   n_steps: 256
   batch_size: 1536
   n_epochs: 10
