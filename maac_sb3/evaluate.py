@@ -28,8 +28,8 @@ import numpy as np
 from maac_sb3.common.evaluation import EpisodeResults, mean_ci, run_episodes
 from maac_sb3.common.seeds import TEST_SEED
 from maac_sb3.common.vec_env import ForagingVecEnv, config_for
-from maac_sb3.harness import (NAMES, HarnessError, check_env_id, check_model_fits, evaluation_env_kwargs,
-                              find_model, load_for_predict, trained_world, user_errors)
+from maac_sb3.harness import (NAMES, HarnessError, check_env_id, check_model_fits, evaluation_env_kwargs, find_model,
+                              load_for_predict, run_folder_env, trained_world, user_errors)
 
 DEFAULT_SEED = TEST_SEED  # the test worlds (maac_sb3/common/seeds.py): comparable with the published tables
 
@@ -173,35 +173,50 @@ class ModelSpec:
         """The model's column in the table: its label, else the algorithm (and the mode when the spec set one)."""
         return self.label or (self.algo if self.mode is None else f"{self.algo} {self.mode}")
 
-    def tag(self, mode: str) -> str:
-        """The model's part of a results file name: always its algorithm and mode, and its label."""
+    def tag(self, mode: str, path: str) -> str:
+        """The model's part of a results file name: its algorithm, mode and label, and which model file it is."""
         tag = self.label or self.algo
         if self.algo not in tag.lower():
             tag = f"{self.algo}-{tag}"
-        return tag if mode in tag.lower() else f"{tag}-{mode}"
+        tag = tag if mode in tag.lower() else f"{tag}-{mode}"
+        return f"{tag}-{model_id(path)}"
 
 
 def parse_spec(spec: str, folder: str) -> ModelSpec:
-    """``[LABEL=]ALGO[:FOLDER|:FILE.zip][:EXP_ID][:argmax|:sampled]`` (``--compare``)."""
+    """``[LABEL=]ALGO[:FOLDER|:FILE.zip][:EXP_ID][:argmax|:sampled]`` (``--compare``). The label ends at the first
+    "=" only when no ":" or "/" comes before it, and the mode and run id are read from the right, so a path may
+    hold "=" and ":" (``maac:runs/lr=1e-3/maac.zip``, ``maac:runs/10:00/maac.zip:sampled``)."""
     label, sep, rest = spec.partition("=")
-    if not sep:
+    if not sep or ":" in label or "/" in label:
         label, rest = None, spec
-    parts = rest.split(":")
-    if parts[0] not in NAMES:
-        raise HarnessError(f"--compare {spec}: {parts[0] or '(nothing)'} is not one of ours; valid: "
+    algo, _, tail = rest.partition(":")
+    if algo not in NAMES:
+        raise HarnessError(f"--compare {spec}: {algo or '(nothing)'} is not one of ours; valid: "
                            f"{', '.join(NAMES)} (a spec is [LABEL=]ALGO[:FOLDER|:FILE.zip][:EXP_ID]"
                            "[:argmax|:sampled])")
-    out = ModelSpec(parts[0], folder=folder, label=label or None)
-    for part in parts[1:]:
-        if part in MODES:
-            out.mode = part
-        elif part.isdigit():
-            out.exp_id = int(part)
-        elif part.endswith(".zip") or os.path.isfile(part):
-            out.path, out.folder = part, None
-        elif part:
-            out.folder = part
+    out = ModelSpec(algo, folder=folder, label=label or None)
+    parts = tail.split(":") if tail else []
+    if parts and parts[-1] in MODES:
+        out.mode = parts.pop()
+    if parts and parts[-1].isdigit() and len(parts) > 1:  # FOLDER:EXP_ID (a lone number is a folder's name)
+        out.exp_id = int(parts.pop())
+    source = ":".join(parts)
+    if source.endswith(".zip") or os.path.isfile(source):
+        out.path, out.folder = source, None
+    elif source:
+        out.folder = source
     return out
+
+
+def model_id(path: str) -> str:
+    """A model file's short name in a results file name: ``run<n>`` for a run folder's final model,
+    ``run<n>-<file>`` for its other models (best_model, checkpoints), else the file's name."""
+    folder, stem = os.path.dirname(os.path.abspath(path)), os.path.splitext(os.path.basename(path))[0]
+    env = run_folder_env(folder)
+    if env is None:
+        return stem
+    run = f"run{os.path.basename(folder).rsplit('_', 1)[1]}"
+    return run if stem == env else f"{run}-{stem}"
 
 
 def _slug(text: str) -> str:
@@ -287,7 +302,7 @@ def main(argv: list[str] | None = None) -> dict[str, EpisodeResults]:
                              "seconds": round(time.perf_counter() - t, 2),
                              "world": f"{world.n_resources} resources, {world.max_steps} steps",
                              "env_kwargs": kwargs, "trained_in": world_change(trained, world)}
-            tags.append(spec.tag(mode))
+            tags.append(spec.tag(mode, path))
         seeds = args.seed + np.arange(args.episodes)
         out_dir = args.output or os.path.join(args.folder, "eval")
         stem = output_stem(tags, env_id, args.max_steps, env_kwargs, seeds)

@@ -55,7 +55,7 @@ def _resume_identity(argv: list[str]) -> list[str]:
     if not os.path.isdir(resume):
         raise HarnessError(f"--resume {resume}: no such run folder (give the run's folder, "
                            "<log-folder>/<algo>/<env>_<n>)")
-    folder = os.path.normpath(resume)
+    folder = os.path.abspath(resume)  # "." and "../run" name their folder too
     algo, env = os.path.basename(os.path.dirname(folder)), os.path.basename(folder).rsplit("_", 1)[0]
     for flag, value in (("--algo", algo), ("--env", env)):
         given = _value(argv, flag)
@@ -90,6 +90,17 @@ def _kept_frequencies(run_dir: str, env: str, argv: list[str]) -> list[str]:
     if "--tensorboard-log" in given:
         given.add("-tb")
     out = []
+    if not given & {"-n", "--n-timesteps"}:  # the run's own budget, not the YAML's (the zoo keeps -n nowhere else)
+        manifest = os.path.join(run_dir, "manifest.json")
+        budget = None
+        if os.path.isfile(manifest):
+            import json
+
+            with open(manifest) as f:
+                budget = json.load(f).get("budget_timesteps")
+        budget = budget or saved.get("n_timesteps")
+        if isinstance(budget, int) and budget > 0:
+            out += ["-n", str(budget)]
     for flag, key in KEPT_ON_RESUME.items():
         value = saved.get(key)
         if flag not in given and value not in (None, ""):

@@ -118,6 +118,9 @@ class ForagingConfig:
         for name in at_least_one:
             if getattr(self, name) < 1:
                 _fail(name, getattr(self, name), "must be >= 1")
+        if self.team_map and 2 * self.arena_half_size_m / self.team_map_cell_m > 256:
+            _fail("team_map_cell_m", self.team_map_cell_m, f"must be >= {2 * self.arena_half_size_m / 256:.4g} m: the "
+                  "team map has at most 256 x 256 cells per world")
         if not 0 <= self.damping < 1:
             _fail("damping", self.damping, "must be in [0, 1)")
         if self.n_agents > 64:

@@ -12,6 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .config import ForagingConfig, make_config
+from ._kernels import SITE_RICHNESS_CAP
 from .core import N_ACTIONS, ForagingWorld, world_info
 from .rendering import render_view
 
@@ -25,7 +26,10 @@ def draw_layout_seed(rng: np.random.Generator) -> int:
 
 
 def observation_space(config: ForagingConfig, layout) -> spaces.Box:
-    bound = np.float32(4 * config.arena_half_size_m + config.max_speed_m_s)
+    bound = 4 * config.arena_half_size_m + config.max_speed_m_s
+    if config.site_memory:  # the site's richness counts up to SITE_RICHNESS_CAP (a small arena's bound is less)
+        bound = max(bound, float(SITE_RICHNESS_CAP))
+    bound = np.float32(bound)
     return spaces.Box(-bound, bound, shape=(config.n_agents, layout.dim), dtype=np.float32)
 
 

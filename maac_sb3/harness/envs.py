@@ -66,7 +66,7 @@ def make_venv(algo: str, env_id: str, n_envs: int, seed: int | None = None, env_
         with open(monitor_file, "rb") as f:
             earlier = f.read()
     monitored = VecMonitor(venv, filename=monitor_file)
-    if earlier:
+    if earlier and b"\n" in earlier:
         keep_monitor_rows(monitored, earlier)
     monitored.config = venv.config
     return monitored
@@ -82,7 +82,7 @@ def keep_monitor_rows(monitored: VecMonitor, earlier: bytes) -> None:
     path = monitored.results_writer.file_handler.name
     monitored.results_writer.close()
     with open(path, "wb") as f:
-        f.write(earlier if earlier.endswith(b"\n") else earlier + b"\n")
+        f.write(earlier[:earlier.rfind(b"\n") + 1])  # a row a kill cut short is dropped, not kept half
     monitored.results_writer = ResultsWriter(path, extra_keys=monitored.info_keywords, override_existing=False)
     try:
         monitored.t_start = float(json.loads(earlier.split(b"\n", 1)[0][1:])["t_start"])

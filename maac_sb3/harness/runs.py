@@ -78,7 +78,7 @@ def latest_checkpoint(run_dir: str, flag: str = "--resume") -> tuple[str, str | 
 # --- finding and loading a trained model (evaluate, enjoy) ------------------------------------------------
 def run_folder_env(folder: str) -> str | None:
     """The training env id of a zoo run folder (``<env>_<n>``, holding a config.yml or a model zip), else None."""
-    name = os.path.basename(os.path.normpath(folder))
+    name = os.path.basename(os.path.abspath(folder))
     env, sep, n = name.rpartition("_")
     if not sep or not n.isdigit() or env not in ENV_IDS or not os.path.isdir(folder):
         return None
@@ -211,6 +211,7 @@ def trained_world(run_dir: str | None, env_id: str | None = None, model_path: st
             world = json.load(f).get("world")
         if isinstance(world, dict):
             return world
+    env_id = run_folder_env(run_dir) if run_dir and run_folder_env(run_dir) else env_id  # the env it trained on
     kwargs = trained_env_kwargs(run_dir, env_id)
     if not kwargs:
         return None

@@ -2,6 +2,7 @@
 
 import glob
 
+import numpy as np
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -153,3 +154,40 @@ def test_checkpoints_and_validations_keep_their_marks_after_a_resume_from_anywhe
         if crossed(model, 8333):
             fired.append(t)
     assert fired == [499_980, 599_976, 699_972]
+
+
+def test_a_resume_keeps_the_runs_budget_and_frequencies(tmp_path):
+    """--resume without -n aims at the run's own budget (its manifest's), not the YAML's; the checkpoint and
+    validation frequencies come from the arguments it started with unless given again."""
+    import json
+
+    import yaml
+
+    from maac_sb3.train import _kept_frequencies
+
+    env = "ForagingSemiClustered-v0"
+    (tmp_path / env).mkdir()
+    (tmp_path / env / "args.yml").write_text(yaml.dump({"save_freq": 400, "eval_freq": -1, "eval_episodes": 5,
+                                                        "tensorboard_log": "", "log_interval": -1,
+                                                        "n_timesteps": 3000}))
+    (tmp_path / "manifest.json").write_text(json.dumps({"budget_timesteps": 2000}))
+    kept = _kept_frequencies(str(tmp_path), env, ["--resume", str(tmp_path)])
+    assert kept == ["-n", "2000", "--save-freq", "400", "--eval-freq", "-1", "--eval-episodes", "5",
+                    "--log-interval", "-1"]
+    assert _kept_frequencies(str(tmp_path), env, ["-n", "9000", "--save-freq", "7"])[:2] == ["--eval-freq", "-1"]
+
+
+def test_a_resumed_monitor_drops_a_row_a_kill_cut_short(tmp_path):
+    from maac_sb3.harness import make_venv
+
+    path = tmp_path / "monitor.csv"
+    path.write_text('#{"t_start": 100.0, "env_id": "None"}\nr,l,t\n-1.5,100,3.2\n-2.0,10')  # cut mid-row
+    venv = make_venv("ddsa", "ForagingSemiClustered-v0", 1, seed=0, env_kwargs={"max_steps": 5},
+                     monitor_file=str(path), append_monitor=True)
+    venv.reset()
+    for _ in range(5):
+        venv.step(np.zeros((1, 6, 2), np.float32))
+    venv.close()
+    lines = path.read_text().splitlines()
+    assert lines[:3] == ['#{"t_start": 100.0, "env_id": "None"}', "r,l,t", "-1.5,100,3.2"]
+    assert len(lines) == 4 and lines[3].split(",")[1] == "5"  # the cut row is gone, the new episode follows

@@ -49,7 +49,7 @@ def test_cli_every_algo_trains_saves_evaluates_and_continues(tmp_path, algo):
     assert "| step |" in out and "agent-agent collisions" in out
     # outputs go to <folder>/eval, named for the algorithm, the mode, the world and the seeds
     (path,) = (Path(logs) / "eval").glob("*.json")
-    assert path.name == f"evaluation_{algo}-argmax_{ENV}_100steps_seeds1000-1001.json"
+    assert path.name == f"evaluation_{algo}-argmax-run1_{ENV}_100steps_seeds1000-1001.json"
     data = json.loads(path.read_text())
     collected = np.array(data["episodes"][algo]["collected_at"])
     assert collected.shape == (2, 1) and np.all(collected <= np.array(data["episodes"][algo]["ceiling_at"]))
@@ -254,8 +254,8 @@ def test_cli_compare_published_model_files_with_labels_and_modes(tmp_path):
         assert f"| {name} collected" in out or f" {name} collected |" in out, out
     assert "ddsa (argmax, " in out and "another world than it trained in: max_steps 1000 -> 100" in out
     (path,) = (logs / "eval").glob("*.json")
-    assert path.name == ("evaluation_MAAC-argmax_MAAC-sampled_cpfa-argmax_ddsa-argmax_ForagingSemiClustered-v0_"
-                         "100steps_seeds1000-1001.json")
+    assert path.name == ("evaluation_MAAC-argmax-maac_semi_MAAC-sampled-maac_semi_cpfa-argmax-cpfa_semi_"
+                         "ddsa-argmax-ddsa_ForagingSemiClustered-v0_100steps_seeds1000-1001.json")
     meta = json.loads(path.read_text())["meta"]
     assert [m["mode"] for m in meta["models"].values()] == ["argmax", "sampled", "argmax", "argmax"]
     assert sorted(p.name for p in MODELS.iterdir()) == before
