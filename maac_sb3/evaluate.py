@@ -29,7 +29,7 @@ from maac_sb3.common.evaluation import EpisodeResults, mean_ci, run_episodes
 from maac_sb3.common.seeds import TEST_SEED
 from maac_sb3.common.vec_env import ForagingVecEnv, config_for
 from maac_sb3.harness import (NAMES, HarnessError, check_env_id, check_model_fits, evaluation_env_kwargs, find_model,
-                              load_for_predict, run_folder_env, trained_world, user_errors)
+                              load_for_predict, run_folder_env, run_folder_name, trained_world, user_errors)
 
 DEFAULT_SEED = TEST_SEED  # the test worlds (maac_sb3/common/seeds.py): comparable with the published tables
 
@@ -212,11 +212,10 @@ def model_id(path: str) -> str:
     """A model file's short name in a results file name: ``run<n>`` for a run folder's final model,
     ``run<n>-<file>`` for its other models (best_model, checkpoints), else the file's name."""
     folder, stem = os.path.dirname(os.path.abspath(path)), os.path.splitext(os.path.basename(path))[0]
-    env = run_folder_env(folder)
-    if env is None:
+    if run_folder_env(folder) is None:
         return stem
-    run = f"run{os.path.basename(folder).rsplit('_', 1)[1]}"
-    return run if stem == env else f"{run}-{stem}"
+    _, env, n = run_folder_name(folder)
+    return f"run{n}" if stem == env else f"run{n}-{stem}"
 
 
 def _slug(text: str) -> str:

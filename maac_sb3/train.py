@@ -18,7 +18,7 @@ from importlib import resources
 
 from maac_sb3.common.vec_env import config_for
 from maac_sb3.harness import (EXTRA_SAMPLERS, ZOO_SAMPLERS, ForagingExperimentManager, HarnessError, check_env_id,
-                              get, harness_env_kwargs, register, user_errors)
+                              get, harness_env_kwargs, register, run_folder_name, user_errors)
 
 DEFAULT_ALGO = "maac"
 DEFAULT_ENV = "ForagingSemiClustered-v0"
@@ -56,7 +56,11 @@ def _resume_identity(argv: list[str]) -> list[str]:
         raise HarnessError(f"--resume {resume}: no such run folder (give the run's folder, "
                            "<log-folder>/<algo>/<env>_<n>)")
     folder = os.path.abspath(resume)  # "." and "../run" name their folder too
-    algo, env = os.path.basename(os.path.dirname(folder)), os.path.basename(folder).rsplit("_", 1)[0]
+    named = run_folder_name(folder)
+    if named is None:
+        raise HarnessError(f"--resume {resume}: not a run folder (its name should be <log-folder>/<algo>/<env>_<n> "
+                           "with one of our env ids, as train writes them)")
+    algo, env, _ = named
     for flag, value in (("--algo", algo), ("--env", env)):
         given = _value(argv, flag)
         if given is not None and given != value:

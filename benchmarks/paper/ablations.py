@@ -36,8 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
-import subprocess
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from benchmarks.paper import common as C
@@ -100,9 +99,8 @@ ABLATIONS = {
 # training seeds 1 and 2 of the rows that lead, so a difference counts only beyond the spread between seeds
 for _base in ("n48_spu200", "n48_spu200_site"):
     for _seed in (1, 2):
-        _a = ABLATIONS[_base]
-        ABLATIONS[f"{_base}_s{_seed}"] = Ablation(f"{_a.note}; training seed {_seed}", env_kwargs=_a.env_kwargs,
-                                                  params=_a.params, seed=_seed, budget=_a.budget, grid=True)
+        ABLATIONS[f"{_base}_s{_seed}"] = replace(ABLATIONS[_base], note=f"{ABLATIONS[_base].note}; training seed "
+                                                 f"{_seed}", seed=_seed)
 
 
 def seed_group(name: str) -> str:
@@ -225,12 +223,12 @@ def grid_rows(episodes: int, remeasure: bool = False) -> list[dict]:
 
 
 def hyperparameters(model) -> dict:
-    """A MAAC model's training hyperparameters, JSON-able (what its zip holds besides the weights)."""
-    keys = ("learning_rate", "critic_learning_rate", "buffer_size", "learning_starts", "batch_size", "tau", "gamma",
-            "gradient_steps", "steps_per_update", "reward_scale", "attention_reg", "policy_reg",
-            "critic_max_grad_norm", "policy_max_grad_norm", "normalize_rewards", "policy_gradient", "n_envs",
-            "num_timesteps", "seed")
-    out = {k: getattr(model, k) for k in keys if hasattr(model, k)}
+    """A MAAC model's training hyperparameters, JSON-able: every constructor argument it keeps (the harness's list of
+    them), with its transition count."""
+    from maac_sb3.harness.experiment import constructor_arguments
+
+    keys = sorted(constructor_arguments("maac") - {"policy", "tensorboard_log", "verbose", "device"})
+    out = {k: getattr(model, k) for k in [*keys, "n_envs", "num_timesteps"] if hasattr(model, k)}
     return json.loads(json.dumps(out, default=str))
 
 
@@ -339,8 +337,7 @@ def main() -> None:
             raise SystemExit(f"ablations.py: error: unknown ablation {name!r}; valid: {', '.join(ABLATIONS)}")
         cmd = C.train_command(ablation_run(name))
         if cmd:
-            print("$ python", " ".join(cmd[1:]), flush=True)
-            subprocess.run(cmd, check=True, cwd=C.ROOT)
+            C.run_training(cmd)
     if args.skip_evaluation:
         return
     print(grid_report(args.episodes, args.remeasure))

@@ -124,13 +124,24 @@ def train_command(run: Run) -> list[str]:
         (["-params", *run.params] if run.params else [])
 
 
+def run_training(cmd: list[str]) -> None:
+    """Run a training command from the repository root; a run stopped by a signal (exit 130/143: it saved a
+    checkpoint) or a failure ends this script with the same code and one line, not a traceback."""
+    print("$ python", " ".join(cmd[1:]), flush=True)
+    code = subprocess.run(cmd, cwd=ROOT).returncode
+    if code in (130, 143):
+        raise SystemExit(f"training stopped by a signal (exit {code}) after saving a checkpoint; run this script "
+                         "again to resume it")
+    if code:
+        raise SystemExit(f"training failed with exit code {code}")
+
+
 def train(name: str) -> None:
     """Train (or resume) one run with the documented CLI, then copy its model and record into models/."""
     run = RUNS[name]
     cmd = train_command(run)
     if cmd:
-        print("$ python", " ".join(cmd[1:]), flush=True)
-        subprocess.run(cmd, check=True, cwd=ROOT)
+        run_training(cmd)
     publish(run)
 
 

@@ -237,6 +237,16 @@ def _observe_team(p, visited, w, i, px, py, obs, o_team):
             k += 1
 
 
+@njit(cache=True)
+def mark_visited(p, pos, visited, idx):
+    """Mark the team map cells the agents of worlds ``idx`` stand in (a reset marks the start ring)."""
+    G = visited.shape[1]
+    for w in idx:
+        for i in range(pos.shape[1]):
+            visited[w, _map_cell(pos[w, i, 0], p[P_HALF_SIZE], p[P_TEAM_CELL], G),
+                    _map_cell(pos[w, i, 1], p[P_HALF_SIZE], p[P_TEAM_CELL], G)] = 1
+
+
 @njit(inline="always", fastmath=True)
 def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, obs, tk_d, tk_i, d2,
                    cand, ncand, dsh, dag):

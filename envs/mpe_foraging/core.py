@@ -148,13 +148,6 @@ def team_map_size(config: ForagingConfig) -> int:
     return int(math.ceil(2 * config.arena_half_size_m / config.team_map_cell_m - 1e-9)) if config.team_map else 1
 
 
-def map_cells(config: ForagingConfig, xy: np.ndarray) -> np.ndarray:
-    """The team map's (column, row) cell of each position ``xy`` (..., 2), as the kernels compute it."""
-    G = team_map_size(config)
-    half, cell = np.float32(config.arena_half_size_m), np.float32(config.team_map_cell_m)
-    return np.clip(np.floor((np.asarray(xy, np.float32) + half) / cell).astype(np.int64), 0, G - 1)
-
-
 def reset_worlds(config: ForagingConfig, state: WorldState, layout_seeds, idx=None) -> None:
     """Reset worlds ``idx`` (all when None) in place to fresh layouts drawn from ``layout_seeds`` (one each)."""
     idx = np.arange(state.n_worlds) if idx is None else np.asarray(idx, dtype=np.int64).reshape(-1)
@@ -170,10 +163,8 @@ def reset_worlds(config: ForagingConfig, state: WorldState, layout_seeds, idx=No
     state.blocks[idx] = blocks
     state.site[idx] = 0.0
     state.visited[idx] = 0
-    if config.team_map:  # the start ring is where the team has been
-        cells = map_cells(config, state.pos[idx])
-        for k, w in enumerate(idx):
-            state.visited[w, cells[k, :, 0], cells[k, :, 1]] = 1
+    if config.team_map:  # the start ring is where the team has been (the kernels' own cell rule)
+        K.mark_visited(kernel_params(config), state.pos, state.visited, idx)
     state.contact_aa[idx] = False
     state.contact_ab[idx] = False
     state.counters[idx] = 0

@@ -207,9 +207,7 @@ class ValidationCallback(BaseCallback):
         if improved:
             self.best = mean
             if self.save_path:  # (after a lost stretch, a best model from it may stand until this one beats it)
-                path = os.path.join(self.save_path, "best_model.zip")
-                self.model.save(path + ".part")
-                os.replace(path + ".part", path)
+                write_whole(os.path.join(self.save_path, "best_model.zip"), self.model.save)
         seconds = time.perf_counter() - start
         self.logger.record("validation/collected", mean)
         self.logger.record("validation/collected_ci95", half)

@@ -31,7 +31,7 @@ _MODULES = {
     "runs": ("CHECKPOINT", "buffer_name", "check_model_fits", "checkpoint_buffer", "checkpoint_name",
              "checkpoint_steps", "checkpoints", "evaluation_env_kwargs", "find_model", "latest_checkpoint",
              "load_for_predict", "model_algorithm", "model_world", "recorded_world", "run_folder_env",
-             "trained_env_kwargs", "trained_world", "training_world", "write_manifest"),
+             "run_folder_name", "trained_env_kwargs", "trained_world", "training_world", "write_manifest"),
 }
 _EXPORTS = {name: f"{__name__}.{module}" for module, names in _MODULES.items() for name in names}
 

@@ -76,12 +76,22 @@ def latest_checkpoint(run_dir: str, flag: str = "--resume") -> tuple[str, str | 
 
 
 # --- finding and loading a trained model (evaluate, enjoy) ------------------------------------------------
+def run_folder_name(folder: str) -> tuple[str, str, int] | None:
+    """``(algo, env id, n)`` of a folder named as the zoo names runs, ``<log-folder>/<algo>/<env>_<n>`` (one of our
+    env ids), else None; the name only, whatever the folder holds."""
+    path = os.path.abspath(folder)
+    env, sep, n = os.path.basename(path).rpartition("_")
+    if not sep or not n.isdigit() or env not in ENV_IDS:
+        return None
+    return os.path.basename(os.path.dirname(path)), env, int(n)
+
+
 def run_folder_env(folder: str) -> str | None:
     """The training env id of a zoo run folder (``<env>_<n>``, holding a config.yml or a model zip), else None."""
-    name = os.path.basename(os.path.abspath(folder))
-    env, sep, n = name.rpartition("_")
-    if not sep or not n.isdigit() or env not in ENV_IDS or not os.path.isdir(folder):
+    named = run_folder_name(folder)
+    if named is None or not os.path.isdir(folder):
         return None
+    env = named[1]
     marks = (os.path.join(folder, env, "config.yml"), os.path.join(folder, f"{env}.zip"),
              os.path.join(folder, "manifest.json"))
     return env if any(os.path.exists(m) for m in marks) else None
@@ -211,7 +221,7 @@ def trained_world(run_dir: str | None, env_id: str | None = None, model_path: st
             world = json.load(f).get("world")
         if isinstance(world, dict):
             return world
-    env_id = run_folder_env(run_dir) if run_dir and run_folder_env(run_dir) else env_id  # the env it trained on
+    env_id = (run_folder_env(run_dir) if run_dir else None) or env_id  # the env it trained on
     kwargs = trained_env_kwargs(run_dir, env_id)
     if not kwargs:
         return None

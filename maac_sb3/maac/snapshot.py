@@ -16,11 +16,11 @@ from (the same actor in eval mode, the same argmax or categorical draw), so
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 import torch as th
 
+from maac_sb3.common.files import write_whole
 from maac_sb3.maac.policies import MAACActor, sample_actions
 
 FORMAT = "maac-sb3 policy snapshot v1"
@@ -33,9 +33,7 @@ def save_policy_snapshot(model, path: str, **meta) -> str:
     record = {"format": FORMAT, "n_agents": actor.n_agents, "obs_dim": actor.obs_dim, "n_actions": actor.n_actions,
               "hidden_dim": actor.fc1.weight.shape[-1], **meta}
     state = {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()}
-    tmp = path + ".part"
-    th.save({"meta": json.dumps(record), "actor": state}, tmp)
-    os.replace(tmp, path)
+    write_whole(path, lambda part: th.save({"meta": json.dumps(record), "actor": state}, part))
     return path
 
 

@@ -191,3 +191,16 @@ def test_a_resumed_monitor_drops_a_row_a_kill_cut_short(tmp_path):
     lines = path.read_text().splitlines()
     assert lines[:3] == ['#{"t_start": 100.0, "env_id": "None"}', "r,l,t", "-1.5,100,3.2"]
     assert len(lines) == 4 and lines[3].split(",")[1] == "5"  # the cut row is gone, the new episode follows
+
+
+def test_resume_reads_the_run_from_its_folder_name(tmp_path):
+    from maac_sb3.harness import HarnessError, run_folder_name
+    from maac_sb3.train import prepare_argv
+
+    run = tmp_path / "logs" / "maac" / "ForagingClustered-v0_3"
+    run.mkdir(parents=True)
+    assert run_folder_name(str(run)) == ("maac", "ForagingClustered-v0", 3)
+    argv, _, resume = prepare_argv(["--resume", str(run)])
+    assert argv[argv.index("--algo") + 1] == "maac" and argv[argv.index("--env") + 1] == "ForagingClustered-v0"
+    with pytest.raises(HarnessError, match="not a run folder"):
+        prepare_argv(["--resume", str(tmp_path)])
