@@ -23,7 +23,7 @@ at every 100k checkpoint) has its own table, ablation_grid.{md,csv}: each checkp
 snapshot of each in benchmarks/paper/models/grid/. Rows already in ablation_grid.csv are not measured again
 unless ``--remeasure``. The grid's runs, one after another, as a session queues them:
 
-    for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n96_spu200 n48 n48_len200_spu200; do
+    for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n48_spu200_mid n96_spu200 n48 n48_len200_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --grid-only
 
@@ -93,6 +93,10 @@ ABLATIONS = {
     "n48_spu200_team": grid("the centre plus the team map: each robot observes the visited fraction of the ground "
                             "around it (world option team_map; tested with it too)", "n_resources:48",
                             "team_map:True"),
+    "n48_spu200_mid": grid("the centre plus mid-episode starts: half the training episodes start with up to 75 % of "
+                           "the resources taken, the nearest to the nest first, and the robots scattered (world option "
+                           "mid_episode_starts; a training-world option, so the test world is the others')",
+                           "n_resources:48", "mid_episode_starts:0.5"),
     "n48_len200_spu200": grid("48 training resources, 200-step training episodes (the paper code's 48-resource run), "
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }

@@ -369,7 +369,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
 
     site (B, N, 4) float32: each agent's last pick-up site x, y, known (0/1) and the other ground resources
     it sensed there. visited (B, G, G) uint8: the team map, 1 where an agent's centre has been this episode.
-    counters (B, 5) int32: step, collected, pickups, agent_collisions, block_collisions.
+    counters (B, 6) int32: step, collected, pickups, agent_collisions, block_collisions, taken_at_start.
     done_flags (B, 2) bool: terminated, truncated. step_events (B, 2) int32: pick-ups, deposits this step.
     """
     B = pos.shape[0]
@@ -602,7 +602,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                 k = step // interval - 1
                 if k < n_ckpt:
                     collected_at[w, k] = counters[w, 1]
-            terminated = counters[w, 1] >= M
+            terminated = counters[w, 1] + counters[w, 5] >= M
             if terminated:
                 for k in range(step // interval, n_ckpt):
                     collected_at[w, k] = counters[w, 1]

@@ -51,6 +51,8 @@ class ForagingConfig:
     # --- episode --------------------------------------------------------------------------------------
     max_steps: int = 1000  # paper: 1000-step evaluation episodes (it trained on 100)
     metrics_interval: int = 100  # paper Fig. 5 reports collected every 100 steps
+    mid_episode_starts: float = 0.0  # beyond the paper (training): the chance that an episode starts mid-episode
+    mid_episode_max_taken: float = 0.75  # such a start has up to this fraction taken, the nearest to the nest first
     # --- physics (MPE, in metres) -----------------------------------------------------------------------
     dt_s: float = 0.1  # MPE
     damping: float = 0.25  # MPE: v <- (1 - damping) v + a dt
@@ -121,6 +123,11 @@ class ForagingConfig:
         if self.team_map and 2 * self.arena_half_size_m / self.team_map_cell_m > 256:
             _fail("team_map_cell_m", self.team_map_cell_m, f"must be >= {2 * self.arena_half_size_m / 256:.4g} m: the "
                   "team map has at most 256 x 256 cells per world")
+        if not 0 <= self.mid_episode_starts <= 1:
+            _fail("mid_episode_starts", self.mid_episode_starts, "must be in [0, 1] (a probability per episode)")
+        if not 0 <= self.mid_episode_max_taken < 1:
+            _fail("mid_episode_max_taken", self.mid_episode_max_taken,
+                  "must be in [0, 1) (a fraction of the resources)")
         if not 0 <= self.damping < 1:
             _fail("damping", self.damping, "must be in [0, 1)")
         if self.n_agents > 64:

@@ -15,7 +15,8 @@ The rules, in the order one step applies them (all positions in metres, velociti
 5. contacts on the new positions: C_i = agents and blocks agent i overlaps; a pair that stays in contact
    over consecutive steps is one collision;
 6. the observation (observation.py) and the reward (paper eq. 5 and 6) on the new state;
-7. counters and checkpoints; ``terminated`` when every resource is collected, ``truncated`` at ``max_steps``.
+7. counters and checkpoints; ``terminated`` when every resource is collected (or was taken before a mid-episode
+   start), ``truncated`` at ``max_steps``.
 
 The core never resets a world by itself: the views do, so each owns its seeding and autoreset.
 """
@@ -30,11 +31,11 @@ import numpy as np
 
 from . import _kernels as K
 from .config import ForagingConfig
-from .layouts import generate_layouts, start_positions
+from .layouts import generate_layouts, mid_episode_starts, start_positions
 from .observation import ObservationLayout
 
 N_ACTIONS = 5  # no-op, +x, -x, +y, -y
-COUNTERS = ("step", "collected", "pickups", "agent_collisions", "block_collisions")
+COUNTERS = ("step", "collected", "pickups", "agent_collisions", "block_collisions", "taken_at_start")
 PARALLEL_MIN_WORLDS = 64  # below this the serial kernel is faster (dispatch and barrier costs)
 
 
@@ -62,7 +63,7 @@ class WorldState:
     visited: np.ndarray  # (B, G, G) uint8: the team map (team_map), 1 where an agent's centre has been; G = 1 when off
     contact_aa: np.ndarray  # (B, N, N) bool, upper triangle used
     contact_ab: np.ndarray  # (B, N, K) bool
-    counters: np.ndarray  # (B, 5) int32
+    counters: np.ndarray  # (B, 6) int32
     collected_at: np.ndarray  # (B, C) int32
 
     @classmethod
@@ -149,7 +150,8 @@ def team_map_size(config: ForagingConfig) -> int:
 
 
 def reset_worlds(config: ForagingConfig, state: WorldState, layout_seeds, idx=None) -> None:
-    """Reset worlds ``idx`` (all when None) in place to fresh layouts drawn from ``layout_seeds`` (one each)."""
+    """Reset worlds ``idx`` (all when None) in place to fresh layouts drawn from ``layout_seeds`` (one each).
+    With ``mid_episode_starts`` some start as if in the middle of a long episode (layouts.mid_episode_starts)."""
     idx = np.arange(state.n_worlds) if idx is None else np.asarray(idx, dtype=np.int64).reshape(-1)
     seeds = np.asarray(layout_seeds, dtype=np.uint64).reshape(-1)
     if seeds.size != idx.size:
@@ -163,11 +165,19 @@ def reset_worlds(config: ForagingConfig, state: WorldState, layout_seeds, idx=No
     state.blocks[idx] = blocks
     state.site[idx] = 0.0
     state.visited[idx] = 0
-    if config.team_map:  # the start ring is where the team has been (the kernels' own cell rule)
+    state.counters[idx] = 0
+    if config.mid_episode_starts > 0:
+        chosen, taken, pos = mid_episode_starts(config, seeds, res, blocks)
+        for w, world in enumerate(idx):
+            if chosen[w]:
+                state.pos[world] = pos[w]
+                state.res_pos[world][taken[w]] = K.SENTINEL
+                state.res_status[world][taken[w]] = 2
+                state.counters[world, COUNTERS.index("taken_at_start")] = taken[w].sum()
+    if config.team_map:  # where the agents start is where the team has been (the kernels' own cell rule)
         K.mark_visited(kernel_params(config), state.pos, state.visited, idx)
     state.contact_aa[idx] = False
     state.contact_ab[idx] = False
-    state.counters[idx] = 0
     state.collected_at[idx] = -1
 
 
@@ -272,5 +282,6 @@ def world_info(state: WorldState, b: int, agent_rewards: np.ndarray, interval: i
         "pickups": int(c[2]),
         "agent_collisions": int(c[3]),
         "block_collisions": int(c[4]),
+        "taken_at_start": int(c[5]),
         "step": int(c[0]),
     }

@@ -57,6 +57,49 @@ def _cached_plan(layout: str, n_resources: int) -> np.ndarray:
     return pile_plan(layout, n_resources)
 
 
+_MID_EPISODE_STREAM = 0x6D696465  # the mid-episode draw's own stream of a layout seed (never the layout's)
+
+
+def mid_episode_starts(config: ForagingConfig, seeds, res: np.ndarray, blocks: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Which of the worlds of ``seeds`` start as if in the middle of a long episode (``mid_episode_starts``),
+    and how: (chosen (W,) bool, taken (W, M) bool, positions (W, N, 2) float32).
+
+    A chosen world has a fraction drawn uniformly from [0, ``mid_episode_max_taken``] of its resources already
+    taken, the nearest to the nest first (ties by index), and its robots stand, empty, at positions drawn
+    uniformly in the arena, clear of each other and of the blocks. Each draw is a function of its layout seed
+    alone (its own stream, so the layout is the same as without it)."""
+    seeds = np.asarray(seeds, dtype=np.uint64).reshape(-1)
+    W, N, M = seeds.size, config.n_agents, config.n_resources
+    chosen = np.zeros(W, bool)
+    taken = np.zeros((W, M), bool)
+    pos = np.zeros((W, N, 2), np.float32)
+    if config.mid_episode_starts <= 0:
+        return chosen, taken, pos
+    lim = config.wall_limit_m
+    gap_aa = 2 * config.agent_radius_m + config.contact_margin_m
+    gap_ab = config.agent_radius_m + config.block_radius_m + config.contact_margin_m
+    for w, seed in enumerate(seeds):
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), _MID_EPISODE_STREAM]))
+        if rng.random() >= config.mid_episode_starts:
+            continue
+        chosen[w] = True
+        k = int(rng.uniform(0.0, config.mid_episode_max_taken) * M)
+        d2 = np.sum(res[w].astype(np.float64) ** 2, axis=1)
+        taken[w, np.lexsort((np.arange(M), d2))[:k]] = True
+        for i in range(N):
+            for _ in range(config.placement_tries):
+                xy = rng.uniform(-lim, lim, 2)
+                if (np.all(np.sum((pos[w, :i] - xy) ** 2, axis=1) >= gap_aa ** 2)
+                        and np.all(np.sum((blocks[w] - xy) ** 2, axis=1) >= gap_ab ** 2)):
+                    pos[w, i] = xy
+                    break
+            else:
+                raise LayoutError(f"could not place agent {i} of a mid-episode start within placement_tries="
+                                  f"{config.placement_tries} draws; use fewer agents or blocks or a larger arena")
+    return chosen, taken, pos
+
+
 def start_positions(config: ForagingConfig) -> np.ndarray:
     """(n_agents, 2) float32: agents evenly spread on a ring just outside the deposit boundary, agent 0 on +x."""
     angles = 2 * np.pi * np.arange(config.n_agents) / config.n_agents

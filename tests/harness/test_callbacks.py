@@ -136,7 +136,8 @@ def test_validation_callback_keeps_the_best_on_validation_worlds(tmp_path):
 def test_the_test_world_drops_what_only_shapes_training():
     from maac_sb3.common.evaluation import test_world_kwargs
 
-    train = dict(n_resources=48, max_steps=100, r_dis=-0.5, hold_reward="holding", share_detections=True)
+    train = dict(n_resources=48, max_steps=100, r_dis=-0.5, hold_reward="holding", share_detections=True,
+                 mid_episode_starts=0.5)
     assert test_world_kwargs(train) == dict(share_detections=True)
 
 

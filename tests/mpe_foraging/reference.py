@@ -227,7 +227,7 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
         iv = cfg.metrics_interval
         if c[0] % iv == 0 and c[0] // iv - 1 < cfg.n_checkpoints:
             s.collected_at[b, c[0] // iv - 1] = c[1]
-        term = c[1] >= M
+        term = c[1] + c[5] >= M
         if term:
             s.collected_at[b, c[0] // iv:] = c[1]
         obs_all.append(obs)

@@ -26,6 +26,8 @@ BAD = {
     "placement_tries": 0,
     "max_steps": 0,
     "metrics_interval": 0,
+    "mid_episode_starts": 1.5,
+    "mid_episode_max_taken": 1.0,
     "dt_s": 0.0,
     "damping": 1.0,
     "agent_mass_kg": 0.0,

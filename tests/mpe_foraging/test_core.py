@@ -161,6 +161,58 @@ def test_team_map_observes_the_visited_fraction_around_each_agent():
     assert make_config().team_map is False  # off by default: the paper's observation
 
 
+def test_mid_episode_starts_take_the_resources_nearest_the_nest_and_scatter_the_robots():
+    # 8 worlds of 48 resources, every episode a mid-episode start with up to half of them taken
+    cfg = make_config(n_resources=48, max_steps=100, mid_episode_starts=1.0, mid_episode_max_taken=0.5)
+    plain = ForagingWorld(make_config(n_resources=48, max_steps=100), 8)
+    w = ForagingWorld(cfg, 8)
+    plain.reset(np.arange(8) + 50)
+    w.reset(np.arange(8) + 50)
+    s = w.state
+    taken = s.counter("taken_at_start")
+    assert np.all((0 <= taken) & (taken <= 24)) and taken.sum() > 0 and len(set(taken.tolist())) > 1
+    for b in range(8):
+        layout = plain.state.res_pos[b]  # the same layout as without the option: its draw has its own stream
+        gone = s.res_status[b] == 2
+        assert gone.sum() == taken[b] and np.all(s.res_status[b][~gone] == 0)
+        np.testing.assert_array_equal(s.res_pos[b][~gone], layout[~gone])
+        d = np.linalg.norm(layout, axis=1)
+        if 0 < taken[b] < 48:  # the taken ones are the nearest to the nest
+            assert d[gone].max() <= d[~gone].min()
+        gaps = np.linalg.norm(s.pos[b][:, None] - s.pos[b][None], axis=-1)[np.triu_indices(6, 1)]
+        assert gaps.min() >= 2 * cfg.agent_radius_m and np.all(np.abs(s.pos[b]) <= cfg.wall_limit_m)
+    assert np.linalg.norm(s.pos, axis=-1).max() > 2.0  # not the start ring
+    assert np.all(s.held == -1) and np.all(s.vel == 0) and np.all(s.counter("collected") == 0)
+    # a function of the layout seed alone; the observation sees the robots where they stand
+    again = ForagingWorld(cfg, 8)
+    again.reset(np.arange(8) + 50)
+    np.testing.assert_array_equal(again.state.pos, s.pos)
+    np.testing.assert_array_equal(again.state.res_status, s.res_status)
+    np.testing.assert_allclose(w.obs[:, :, :2], s.pos)
+    # off by default and at probability 0; a reset without it starts at the ring with nothing taken
+    assert make_config().mid_episode_starts == 0.0
+    some = ForagingWorld(cfg.replace(mid_episode_starts=0.5), 64)
+    some.reset(np.arange(64))
+    ring = np.all(np.isclose(np.linalg.norm(some.state.pos, axis=-1), cfg.start_radius_m, atol=1e-5), axis=1)
+    assert 10 < ring.sum() < 54 and np.all(some.state.counter("taken_at_start")[ring] == 0)
+
+
+def test_a_mid_episode_start_ends_when_what_was_left_is_collected():
+    # 3 resources; the two nearest the nest were taken before the start, so one deposit ends the episode
+    w = scene([[0.7, 0.0]], resources=[[3.0, 3.0], [0.9, 0.9], [1.0, -1.0]], held=None)
+    s = w.state
+    s.res_status[0, 1:] = 2
+    s.res_pos[0, 1:] = 1.0e4
+    s.counters[0, 5] = 2
+    s.held[0, 0] = 0
+    s.res_status[0, 0] = 1
+    s.res_pos[0, 0] = 1.0e4
+    s.vel[0] = [-2.0, 0.0]
+    res = run(w, MX)
+    assert res.deposits[0] == 1 and res.terminated[0] and not res.truncated[0]
+    assert w.state.counter("collected")[0] == 1  # what this episode collected, not what was taken before it
+
+
 # -------------------------------------------------------------------------------------------- reward
 def test_reward_hand_computed_empty_and_holding():
     # agent 0 empty, nearest resource 0.5 m away; agent 1 holding at 3 m from the nest; no contacts
@@ -340,8 +392,9 @@ def test_kernel_matches_reference_dense_with_blocks_and_sharing():
 
 
 def test_kernel_matches_reference_velocity_and_holding_reward():
+    # with mid-episode starts: robots scattered, resources taken, the episode's end counting them
     cfg = make_config(layout="random", action_mode="velocity", hold_reward="holding", arena_half_size_m=2.0,
-                      nest_radius_m=0.3, n_resources=40)
+                      nest_radius_m=0.3, n_resources=40, mid_episode_starts=0.5, mid_episode_max_taken=0.9)
     picks, deps = _compare(cfg, worlds=8, steps=80)
     assert picks > 0
 
