@@ -1,0 +1,150 @@
+"""Beyond the paper: each MAAC preset and world option on every layout, beside CPFA and DDSA, from committed models.
+
+    python benchmarks/paper/beyond.py [--episodes 20]
+
+Every MAAC row is a group of training-world grid runs (benchmarks/paper/ablations.py) that differ only in their
+training seed; each seed contributes the policy snapshot of its best checkpoint on the validation worlds
+(benchmarks/paper/models/grid/<run>_<transitions>.pt, picked from ablation_grid.csv), so nothing here is chosen on
+the test worlds. All of them trained once on semi-clustered and are tested, like CPFA (GA-tuned on semi-clustered)
+and DDSA, on the four test worlds: random, semi-clustered, clustered and random with 12 blocks, each with the
+paper's 256 resources and 1000-step episodes, and what the robots observe kept from training (site memory, the
+team map). A MAAC cell is the mean over its seeds with a 95 % CI over the seeds' means (Student t, so it holds
+the spread between seeds and, through each mean, the test episodes'); a group with one seed so far gives the CI
+over its test episodes and says so. Writes benchmarks/results/paper/beyond.{md,csv}.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+
+import numpy as np
+
+from benchmarks.paper import ablations as A
+from benchmarks.paper import common as C
+
+LAYOUTS = {**C.LAYOUT_IDS, "blocks": C.BLOCKS_ID}
+MODES = (("argmax", True), ("sampled", False))
+
+
+@dataclass(frozen=True)
+class Preset:
+    label: str
+    group: str  # the grid row whose seed rows (<group>, <group>_s1, ...) this preset's seeds are
+    what: str
+
+
+PRESETS = [
+    Preset("MAAC, grid centre", "n48_spu200", "the paper's method as the grid's centre: 48 training resources, "
+           "100-step episodes, 4 update rounds per 200 transitions"),
+    Preset("+ site memory", "n48_spu200_site", "the centre plus site memory (world option site_memory)"),
+    Preset("+ team map", "n48_spu200_team", "the centre plus the team map (world option team_map)"),
+    Preset("+ mid-episode starts", "n48_spu200_mid", "the centre plus mid-episode starts in training (world option "
+           "mid_episode_starts 0.5)"),
+]
+BASELINES = {"CPFA (GA-tuned)": "cpfa_semi", "DDSA": "ddsa"}
+
+
+def best_marks() -> dict[str, int]:
+    """Each grid run's best checkpoint on validation (transitions), from the committed ablation_grid.csv."""
+    best: dict[str, tuple[float, int]] = {}
+    path = A.grid_csv()
+    if not path.exists():
+        return {}
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            v, mark = float(r["validation"]), int(r["transitions"])
+            if r["name"] not in best or v > best[r["name"]][0]:
+                best[r["name"]] = (v, mark)
+    return {name: mark for name, (_, mark) in best.items()}
+
+
+def seed_snapshots(group: str, marks: dict[str, int]) -> list[tuple[str, object]]:
+    """(run, snapshot path) of every seed of ``group`` whose best-on-validation snapshot is committed."""
+    out = []
+    for name in sorted(n for n in A.ABLATIONS if A.seed_group(n) == group):
+        path = A.snapshots_dir() / f"{name}_{marks.get(name, -1)}.pt"
+        if path.exists():
+            out.append((name, path))
+    return out
+
+
+def evaluate_snapshot(path, env_id: str, episodes: int, deterministic: bool):
+    from maac_sb3.common.evaluation import run_episodes
+    from maac_sb3.common.vec_env import ForagingVecEnv
+    from maac_sb3.maac.snapshot import load_policy_snapshot
+    from mpe_foraging.lookup import config_for
+
+    snap = load_policy_snapshot(str(path))
+    world = config_for(env_id, **{**snap.meta.get("test_world", {}), "max_steps": C.MAX_STEPS})
+    env = ForagingVecEnv(episodes, env_id, config=world)
+    return run_episodes(snap, C.SEED + np.arange(episodes), env=env, deterministic=deterministic)
+
+
+def summary(per_seed: list[np.ndarray]) -> tuple[float, float, str]:
+    """Mean and 95 % CI half-width: over the seeds' means with more than one seed, else over the episodes."""
+    if len(per_seed) > 1:
+        m, h = C.mean_ci([x.mean() for x in per_seed])
+        return m, h, "seeds"
+    m, h = C.mean_ci(per_seed[0])
+    return m, h, "episodes"
+
+
+def run(episodes: int = C.EPISODES) -> str:
+    marks = best_marks()
+    rows, table = [], []
+    for p in PRESETS:
+        seeds = seed_snapshots(p.group, marks)
+        if not seeds:
+            continue
+        for mode, deterministic in MODES:
+            cells, semi = [], None
+            for layout, env_id in LAYOUTS.items():
+                res = [evaluate_snapshot(path, env_id, episodes, deterministic) for _, path in seeds]
+                m, h, over = summary([r.collected_at[:, -1] for r in res])
+                coll, _, _ = summary([r.agent_collisions for r in res])
+                semi = (m, coll) if layout == "semi-clustered" else semi
+                cells.append((layout, m, h))
+                rows.append(dict(preset=p.label, group=p.group, mode=mode, layout=layout, seeds=len(seeds),
+                                 runs=" ".join(n for n, _ in seeds), ci_over=over, collected_mean=round(m, 2),
+                                 collected_ci95=round(h, 2), agent_collisions_mean=round(coll, 2)))
+            table.append((f"{p.label} ({mode}; {len(seeds)} seed{'s' if len(seeds) > 1 else ''})", cells, semi))
+    for label, name in BASELINES.items():
+        if not C.available(name):
+            continue
+        cells, semi = [], None
+        for layout, env_id in LAYOUTS.items():
+            r = C.evaluate(name, env_id, episodes)
+            m, h = C.mean_ci(r.collected_at[:, -1])
+            coll = float(r.agent_collisions.mean())
+            semi = (m, coll) if layout == "semi-clustered" else semi
+            cells.append((layout, m, h))
+            rows.append(dict(preset=label, group=name, mode="scripted", layout=layout, seeds=1, runs=name,
+                             ci_over="episodes", collected_mean=round(m, 2), collected_ci95=round(h, 2),
+                             agent_collisions_mean=round(coll, 2)))
+        table.append((label, cells, semi))
+    C.write_csv(C.RESULTS / "beyond.csv", rows)
+    lines = [C.seeds_line(episodes), "",
+             "Collected by step 1000 (mean ± 95 % CI; MAAC: over training seeds where a row has several, else over "
+             "test episodes). Change across layouts: the largest change of random or clustered from semi-clustered. "
+             "Agent collisions on semi-clustered.", "",
+             "| preset | " + " | ".join(LAYOUTS) + " | change across layouts | agent collisions |",
+             "|---|" + "---:|" * (len(LAYOUTS) + 2)]
+    for label, cells, semi in table:
+        by = {layout: (m, h) for layout, m, h in cells}
+        change = max(abs(by[k][0] - semi[0]) / max(semi[0], 1e-9) * 100 for k in ("random", "clustered"))
+        lines.append(f"| {label} | " + " | ".join(f"{m:.1f} ± {h:.1f}" for _, m, h in cells)
+                     + f" | ±{change:.0f} % | {semi[1]:.1f} |")
+    lines += ["", "The rows, each a group of grid runs that differ only in their training seed "
+              "(`python benchmarks/paper/ablations.py --train <run>` trains one):", ""]
+    for p in PRESETS:
+        seeds = seed_snapshots(p.group, marks)
+        runs = ", ".join(f"`{n}` ({marks[n]:,})" for n, _ in seeds) if seeds else "not trained yet"
+        lines.append(f"* {p.label}: {p.what}. Runs (best on validation at): {runs}.")
+    lines += ["* CPFA: the GA-tuned parameters of benchmarks/paper/models/cpfa_semi.zip (tuned on semi-clustered). "
+              "DDSA has no parameters."]
+    return C.write_md(C.RESULTS / "beyond.md", "Beyond the paper: presets and world options on every layout", lines)
+
+
+if __name__ == "__main__":
+    C.cli(run, __doc__)
