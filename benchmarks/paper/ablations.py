@@ -23,8 +23,9 @@ at every 100k checkpoint) has its own table, ablation_grid.{md,csv}: each checkp
 snapshot of each in benchmarks/paper/models/grid/. Rows already in ablation_grid.csv are not measured again
 unless ``--remeasure``. The grid's runs, one after another, as a session queues them:
 
-    for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n48_spu200_mid n96_spu200 n48 n48_len200_spu200; do
+    for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n48_spu200_mid n48_spu200_recruit n96_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
+    for n in n48 n48_len200_spu200; do python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --grid-only
 
 Then training seeds 1 and 2 of the rows that lead (``<row>_s1``, ``<row>_s2``: n48_spu200 and
@@ -97,6 +98,9 @@ ABLATIONS = {
                            "the resources taken, the nearest to the nest first, and the robots scattered (world option "
                            "mid_episode_starts; a training-world option, so the test world is the others')",
                            "n_resources:48", "mid_episode_starts:0.5"),
+    "n48_spu200_recruit": grid("the centre plus shared recruitment: each robot observes the nearest site that a robot "
+                               "reported rich on its way home, and how fresh the report is (world option recruitment; "
+                               "tested with it too)", "n_resources:48", "recruitment:True"),
     "n48_len200_spu200": grid("48 training resources, 200-step training episodes (the paper code's 48-resource run), "
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }

@@ -39,6 +39,8 @@ PRESETS = [
            "100-step episodes, 4 update rounds per 200 transitions"),
     Preset("+ site memory", "n48_spu200_site", "the centre plus site memory (world option site_memory)"),
     Preset("+ team map", "n48_spu200_team", "the centre plus the team map (world option team_map)"),
+    Preset("+ shared recruitment", "n48_spu200_recruit", "the centre plus shared recruitment (world option "
+           "recruitment)"),
     Preset("+ mid-episode starts", "n48_spu200_mid", "the centre plus mid-episode starts in training (world option "
            "mid_episode_starts 0.5)"),
 ]

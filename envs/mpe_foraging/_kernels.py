@@ -18,7 +18,8 @@ P_R_AGENT, P_R_BLOCK, P_WALL, P_DEPOSIT, P_PICKUP, P_SENSE = 7, 8, 9, 10, 11, 12
 P_R_COLL, P_R_DIS, P_R_HOLD, P_R_DEP, P_HOLD_MODE, P_SHARE = 13, 14, 15, 16, 17, 18
 P_MAX_STEPS, P_INTERVAL, P_SITE = 19, 20, 21
 P_TEAM, P_TEAM_CELL, P_HALF_SIZE = 22, 23, 24
-N_PARAMS = 25
+P_RECRUIT, P_RECRUIT_MIN, P_RECRUIT_DECAY, P_RECRUIT_AGE = 25, 26, 27, 28
+N_PARAMS = 29
 TEAM_ENTRIES = 8  # the visited fraction of each of the 8 blocks of 3 x 3 map cells around an agent's own
 
 SENTINEL = np.float32(1.0e4)  # ground position of a resource that is carried or collected
@@ -33,6 +34,7 @@ _SKIN = np.float32(1e-5)  # contacts end this far outside the block surface, cle
 _CUTOFF = np.float32(20.0)  # softplus tail beyond 20 margins is < 2e-9 of the force scale: skipped
 CHUNK = 16  # worlds per parallel task
 SITE_RICHNESS_CAP = 20  # site memory counts the other sensed resources up to this (inside the observation bound)
+RECRUIT_FLOOR = 0.05  # a report of a rich site is gone once its strength exp(-decay x age) is below this
 TILE = 32  # resources per tile of the candidate compaction
 
 # discrete actions: no-op, +x, -x, +y, -y (MPE)
@@ -237,6 +239,30 @@ def _observe_team(p, visited, w, i, px, py, obs, o_team):
             k += 1
 
 
+@njit(inline="always", fastmath=True)
+def _observe_recruit(p, reports, w, now, px, py, row, o_rec):
+    """(dx, dy, 1, strength) of the nearest live report into row[o_rec:o_rec + 4]; left zero when none is."""
+    best = -1
+    best_d = _BIG
+    best_age = 0
+    for j in range(reports.shape[1]):
+        if reports[w, j, 2] > _HALF:
+            age = now - int(reports[w, j, 3])
+            if age <= int(p[P_RECRUIT_AGE]):
+                dx = reports[w, j, 0] - px
+                dy = reports[w, j, 1] - py
+                d = dx * dx + dy * dy
+                if d < best_d:
+                    best = j
+                    best_d = d
+                    best_age = age
+    if best >= 0:
+        row[o_rec] = reports[w, best, 0] - px
+        row[o_rec + 1] = reports[w, best, 1] - py
+        row[o_rec + 2] = _ONE
+        row[o_rec + 3] = np.float32(np.exp(-p[P_RECRUIT_DECAY] * np.float32(best_age)))
+
+
 @njit(cache=True)
 def mark_visited(p, pos, visited, idx):
     """Mark the team map cells the agents of worlds ``idx`` stand in (a reset marks the start ring)."""
@@ -248,10 +274,10 @@ def mark_visited(p, pos, visited, idx):
 
 
 @njit(inline="always", fastmath=True)
-def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, obs, tk_d, tk_i, d2,
-                   cand, ncand, dsh, dag):
-    """Write obs (N, D) of one world from the candidate lists (resources carried since d2 was computed
-    carry the sentinel and are skipped)."""
+def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, reports, now, obs, tk_d,
+                   tk_i, d2, cand, ncand, dsh, dag):
+    """Write obs (N, D) of one world at step ``now`` from the candidate lists (resources carried since d2 was
+    computed carry the sentinel and are skipped)."""
     N = pos.shape[1]
     K = blocks.shape[1]
     s2 = p[P_SENSE] * p[P_SENSE]
@@ -263,6 +289,8 @@ def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site
     use_site = p[P_SITE] > _HALF
     o_team = o_site + (4 if use_site else 0)
     use_team = p[P_TEAM] > _HALF
+    o_rec = o_team + (TEAM_ENTRIES if use_team else 0)
+    use_recruit = p[P_RECRUIT] > _HALF
     for i in range(N):
         for j in range(i, N):
             dx = pos[w, j, 0] - pos[w, i, 0]
@@ -335,9 +363,13 @@ def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site
         # where the team has been: the visited fraction of the ground around it
         if use_team:
             _observe_team(p, visited, w, i, px, py, obs, o_team)
+        # the nearest report of a rich site that is still alive (ties by the reporting agent's index)
+        if use_recruit:
+            _observe_recruit(p, reports, w, now, px, py, obs[w, i], o_rec)
 
 
-def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, visited, obs, dmin):
+def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, visited, reports, counters, obs,
+                   dmin):
     B = pos.shape[0]
     N = pos.shape[1]
     M = res.shape[2]
@@ -358,17 +390,18 @@ def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, v
             for i in range(N):
                 dmin[w, i] = best[i]
             _candidates(d2, s2, share, cand, ncand, dsh)
-            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, obs, tk_d, tk_i,
-                           d2, cand, ncand, dsh, dag)
+            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, reports,
+                           counters[w, 0], obs, tk_d, tk_i, d2, cand, ncand, dsh, dag)
 
 
 def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
-                pos, vel, held, res, res_status, blocks, site, visited, contact_aa, contact_ab, counters, collected_at,
-                obs, rewards, done_flags, step_events):
+                pos, vel, held, res, res_status, blocks, site, visited, reports, contact_aa, contact_ab, counters,
+                collected_at, obs, rewards, done_flags, step_events):
     """One step of every world, in place.
 
     site (B, N, 4) float32: each agent's last pick-up site x, y, known (0/1) and the other ground resources
     it sensed there. visited (B, G, G) uint8: the team map, 1 where an agent's centre has been this episode.
+    reports (B, N, 4) float32: each agent's last report of a rich site: x, y, made (0/1), the step it was made.
     counters (B, 6) int32: step, collected, pickups, agent_collisions, block_collisions, taken_at_start.
     done_flags (B, 2) bool: terminated, truncated. step_events (B, 2) int32: pick-ups, deposits this step.
     """
@@ -397,6 +430,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
     cand_r2 = cand_r * cand_r
     sense2 = p[P_SENSE] * p[P_SENSE]
     use_team = p[P_TEAM] > _HALF
+    use_recruit = p[P_RECRUIT] > _HALF
+    rich_min = p[P_RECRUIT_MIN]
     G = visited.shape[1]
     n_chunks = (B + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
@@ -499,11 +534,17 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
             # ---- deposit, then pick-up; both decided on the holding state at the start of the step ----
             n_dep = 0
             n_pick = 0
+            now = counters[w, 0] + 1
             for i in range(N):
                 if held0[i] >= 0 and pos[w, i, 0] * pos[w, i, 0] + pos[w, i, 1] * pos[w, i, 1] < dep2:
                     res_status[w, held0[i]] = 2
                     held[w, i] = -1
                     n_dep += 1
+                    if use_recruit and site[w, i, 3] >= rich_min:  # it reports the rich site it came from
+                        reports[w, i, 0] = site[w, i, 0]
+                        reports[w, i, 1] = site[w, i, 1]
+                        reports[w, i, 2] = _ONE
+                        reports[w, i, 3] = np.float32(now)
             # distances on the new positions serve the pick-up prefilter, the observation and the reward:
             # a resource within reach of this step's segment is within reach + step length of its end
             _distances(pos, res, w, d2, dmin)
@@ -573,8 +614,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                             n_ab += 1
                     contact_ab[w, i, b] = touching
             # ---- observation on the new state; reward (eq. 5 and 6) ----
-            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, obs, tk_d, tk_i,
-                           d2, cand, ncand, dsh, dag)
+            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, reports, now, obs,
+                           tk_d, tk_i, d2, cand, ncand, dsh, dag)
             n_holding = 0
             for i in range(N):
                 if held[w, i] >= 0:
@@ -590,7 +631,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                     dist = _Z
                 rewards[w, i] = p[P_R_COLL] * overl[i] + p[P_R_DIS] * dist + shared
             # ---- counters, checkpoints, episode end ----
-            step = counters[w, 0] + 1
+            step = now
             counters[w, 0] = step
             counters[w, 1] += n_dep
             counters[w, 2] += n_pick

@@ -70,6 +70,9 @@ class ForagingConfig:
     site_memory: bool = False  # beyond the paper: each agent observes where it last picked up, and how rich it was
     team_map: bool = False  # beyond the paper: each agent observes how much of the ground around it the team visited
     team_map_cell_m: float = 0.5  # the visited map's cell; each of the 8 neighbouring blocks is 3 x 3 cells
+    recruitment: bool = False  # beyond the paper: each agent observes the nearest rich site any agent reported
+    recruit_min_richness: int = 3  # a deposit reports its pick-up site when it sensed at least this many others there
+    recruit_decay_per_step: float = 0.01  # a report's strength is exp(-this x its age); it is gone below 0.05
     # --- reward (paper eq. 5 and 6) -------------------------------------------------------------------
     r_coll: float = -3.0
     r_dis: float = -0.1  # per m: the paper's -0.5 per MPE unit of distance (1 unit = 5 m), as its code computes it
@@ -106,7 +109,7 @@ class ForagingConfig:
         positive = ("arena_half_size_m", "nest_radius_m", "resource_radius_m", "agent_radius_m",
                     "block_radius_m", "pile_spacing_m", "dt_s", "agent_mass_kg", "accel_m_s2",
                     "contact_margin_m", "max_speed_per_step_m", "sensing_radius_m", "block_region_half_m",
-                    "team_map_cell_m")
+                    "team_map_cell_m", "recruit_decay_per_step")
         for name in positive:
             if getattr(self, name) <= 0:
                 _fail(name, getattr(self, name), "must be > 0")
@@ -116,13 +119,15 @@ class ForagingConfig:
             if getattr(self, name) < 0:
                 _fail(name, getattr(self, name), "must be >= 0")
         at_least_one = ("n_agents", "n_resources", "max_steps", "metrics_interval", "n_observed_resources",
-                        "blocks_per_row", "placement_tries")
+                        "blocks_per_row", "placement_tries", "recruit_min_richness")
         for name in at_least_one:
             if getattr(self, name) < 1:
                 _fail(name, getattr(self, name), "must be >= 1")
         if self.team_map and 2 * self.arena_half_size_m / self.team_map_cell_m > 256:
             _fail("team_map_cell_m", self.team_map_cell_m, f"must be >= {2 * self.arena_half_size_m / 256:.4g} m: the "
                   "team map has at most 256 x 256 cells per world")
+        if self.recruit_min_richness > 20:  # the site's richness counts up to 20 (_kernels.SITE_RICHNESS_CAP)
+            _fail("recruit_min_richness", self.recruit_min_richness, "must be <= 20, the most a site's richness counts")
         if not 0 <= self.mid_episode_starts <= 1:
             _fail("mid_episode_starts", self.mid_episode_starts, "must be in [0, 1] (a probability per episode)")
         if not 0 <= self.mid_episode_max_taken < 1:

@@ -61,6 +61,7 @@ class WorldState:
     blocks: np.ndarray  # (B, K, 2) float32
     site: np.ndarray  # (B, N, 4) float32: last pick-up site x, y, known, other resources sensed there
     visited: np.ndarray  # (B, G, G) uint8: the team map (team_map), 1 where an agent's centre has been; G = 1 when off
+    reports: np.ndarray  # (B, N, 4) float32: each agent's last report of a rich site (recruitment): x, y, made, step
     contact_aa: np.ndarray  # (B, N, N) bool, upper triangle used
     contact_ab: np.ndarray  # (B, N, K) bool
     counters: np.ndarray  # (B, 6) int32
@@ -78,6 +79,7 @@ class WorldState:
             blocks=np.zeros((B, Kb, 2), np.float32),
             site=np.zeros((B, N, 4), np.float32),
             visited=np.zeros((B, *(team_map_size(config),) * 2), np.uint8),
+            reports=np.zeros((B, N, 4), np.float32),
             contact_aa=np.zeros((B, N, N), np.bool_),
             contact_ab=np.zeros((B, N, Kb), np.bool_),
             counters=np.zeros((B, len(COUNTERS)), np.int32),
@@ -141,7 +143,16 @@ def kernel_params(config: ForagingConfig) -> np.ndarray:
     p[K.P_TEAM] = 1.0 if config.team_map else 0.0
     p[K.P_TEAM_CELL] = config.team_map_cell_m
     p[K.P_HALF_SIZE] = config.arena_half_size_m
+    p[K.P_RECRUIT] = 1.0 if config.recruitment else 0.0
+    p[K.P_RECRUIT_MIN] = config.recruit_min_richness
+    p[K.P_RECRUIT_DECAY] = config.recruit_decay_per_step
+    p[K.P_RECRUIT_AGE] = recruit_lifetime(config)
     return p
+
+
+def recruit_lifetime(config: ForagingConfig) -> int:
+    """The oldest a report of a rich site is observed, in steps: its strength exp(-decay x age) stays >= 0.05."""
+    return int(math.floor(math.log(1 / K.RECRUIT_FLOOR) / config.recruit_decay_per_step + 1e-9))
 
 
 def team_map_size(config: ForagingConfig) -> int:
@@ -164,6 +175,7 @@ def reset_worlds(config: ForagingConfig, state: WorldState, layout_seeds, idx=No
     state.res_status[idx] = 0
     state.blocks[idx] = blocks
     state.site[idx] = 0.0
+    state.reports[idx] = 0.0
     state.visited[idx] = 0
     state.counters[idx] = 0
     if config.mid_episode_starts > 0:
@@ -219,7 +231,7 @@ class ForagingWorld:
         """Recompute the observation of every world from the current state into the obs buffer."""
         s = self.state
         self._observe_kernel(self.params, self.layout.n_resources, self.layout.n_blocks, s.pos, s.vel, s.held,
-                             s.res_xy, s.blocks, s.site, s.visited, self.obs, self._dmin)
+                             s.res_xy, s.blocks, s.site, s.visited, s.reports, s.counters, self.obs, self._dmin)
         return self.obs
 
     def check_actions(self, actions) -> np.ndarray:
@@ -257,8 +269,8 @@ class ForagingWorld:
         act_v = act if self.velocity_actions else self._no_velocity
         self._step_kernel(self.params, self.layout.n_resources, self.layout.n_blocks, self.velocity_actions,
                           act_d, act_v, s.pos, s.vel, s.held, s.res_xy, s.res_status, s.blocks, s.site, s.visited,
-                          s.contact_aa, s.contact_ab, s.counters, s.collected_at, self.obs, self.rewards, self._done,
-                          self._events)
+                          s.reports, s.contact_aa, s.contact_ab, s.counters, s.collected_at, self.obs, self.rewards,
+                          self._done, self._events)
         return StepResult(self.obs, self.rewards, self._done[:, 0], self._done[:, 1], self._events[:, 0],
                           self._events[:, 1])
 

@@ -16,7 +16,11 @@ Agent i observes, in this order (metres, m/s, flags in {0, 1}):
 * ``team`` (8, only with ``team_map``): where the team has been: the arena is a map of ``team_map_cell_m``
   cells, a cell counts as visited once any agent's centre has been in it this episode (the start ring from the
   start), and the entries are the visited fraction of each of the 8 blocks of 3 x 3 cells around the agent's own
-  cell, south-west to north-east row by row (a block wholly outside the arena counts as visited).
+  cell, south-west to north-east row by row (a block wholly outside the arena counts as visited);
+* ``recruit`` (4, only with ``recruitment``): the nearest site that any agent reported rich, as
+  (dx, dy, present, strength): an agent that deposits a resource picked up where it sensed at least
+  ``recruit_min_richness`` others reports that site; the report's strength is exp(-``recruit_decay_per_step`` x
+  its age in steps), and it is gone once that is below 0.05 (CPFA's pheromone, to be learned); zeros when none.
 """
 
 from __future__ import annotations
@@ -33,6 +37,8 @@ ENTRY = 3  # (dx, dy, flag) for every listed entity
 SITE_ENTRIES = 4  # dx, dy, known, richness
 TEAM_ENTRIES = 8  # the visited fraction of the 8 neighbouring blocks
 TEAM_NAMES = ("team_sw", "team_s", "team_se", "team_w", "team_e", "team_nw", "team_n", "team_ne")
+RECRUIT_ENTRIES = 4  # dx, dy, present, strength
+RECRUIT_NAMES = ("recruit_dx", "recruit_dy", "recruit_present", "recruit_strength")
 
 
 @dataclass(frozen=True)
@@ -42,11 +48,12 @@ class ObservationLayout:
     n_blocks: int
     site_memory: bool = False
     team_map: bool = False
+    recruitment: bool = False
 
     @classmethod
     def from_config(cls, config: ForagingConfig) -> "ObservationLayout":
         return cls(config.n_agents, config.n_observed_resources, config.n_observed_blocks, config.site_memory,
-                   config.team_map)
+                   config.team_map, config.recruitment)
 
     # offsets ------------------------------------------------------------------------------------------
     @property
@@ -86,8 +93,13 @@ class ObservationLayout:
         return slice(start, start + (TEAM_ENTRIES if self.team_map else 0))
 
     @property
+    def recruit(self) -> slice:
+        start = self.team.stop
+        return slice(start, start + (RECRUIT_ENTRIES if self.recruitment else 0))
+
+    @property
     def dim(self) -> int:
-        return self.team.stop
+        return self.recruit.stop
 
     # views --------------------------------------------------------------------------------------------
     def other_agents(self, obs: np.ndarray) -> np.ndarray:
@@ -113,4 +125,6 @@ class ObservationLayout:
             out += ["site_dx", "site_dy", "site_known", "site_richness"]
         if self.team_map:
             out += list(TEAM_NAMES)
+        if self.recruitment:
+            out += list(RECRUIT_NAMES)
         return out

@@ -66,10 +66,23 @@ def team_fractions(cfg: ForagingConfig, visited, xy) -> list[float]:
     return out
 
 
-def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks, site=None, visited=None):
+def recruit_entries(cfg: ForagingConfig, reports, now, xy) -> list[float]:
+    """(dx, dy, 1, strength) of the nearest report of a rich site whose strength exp(-decay x age) is >= 0.05
+    (ties: the lower reporting agent), or zeros."""
+    alive = [j for j in range(len(reports)) if reports[j, 2] > 0.5
+             and np.exp(-cfg.recruit_decay_per_step * (now - reports[j, 3])) >= 0.05 - 1e-12]
+    if not alive:
+        return [0.0] * 4
+    j = min(alive, key=lambda j: (np.sum((reports[j, :2] - xy) ** 2), j))
+    strength = np.exp(-cfg.recruit_decay_per_step * (now - reports[j, 3]))
+    return [reports[j, 0] - xy[0], reports[j, 1] - xy[1], 1.0, strength]
+
+
+def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks, site=None, visited=None, reports=None, now=0):
     """(N, D) observation and (N,) distance to the nearest ground resource (nan when none) of one world;
     ``site`` (N, 4): the agents' last pick-up sites (x, y, known, richness), observed with site_memory;
-    ``visited`` (G, G): the team map, observed with team_map."""
+    ``visited`` (G, G): the team map, observed with team_map; ``reports`` (N, 4): the agents' reports of rich
+    sites (x, y, made, step), observed with recruitment at step ``now``."""
     N = cfg.n_agents
     rows = []
     ground = res_pos[:, 0] < SENTINEL / 2
@@ -109,7 +122,8 @@ def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks, site=None, vis
             known = site is not None and site[i, 2] > 0.5
             mem = [site[i, 0] - pos[i, 0], site[i, 1] - pos[i, 1], 1.0, site[i, 3]] if known else [0.0] * 4
         team = team_fractions(cfg, visited, pos[i]) if cfg.team_map else []
-        rows.append(np.concatenate([own, agents, resources.ravel(), blk.ravel(), mem, team]))
+        recruit = recruit_entries(cfg, reports, now, pos[i]) if cfg.recruitment else []
+        rows.append(np.concatenate([own, agents, resources.ravel(), blk.ravel(), mem, team, recruit]))
     return np.array(rows), nearest
 
 
@@ -176,6 +190,8 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
                 s.res_status[b, held0[i]] = 2
                 s.held[b, i] = -1
                 n_dep += 1
+                if cfg.recruitment and s.site[b, i, 3] >= cfg.recruit_min_richness:  # it reports where it came from
+                    s.reports[b, i] = [s.site[b, i, 0], s.site[b, i, 1], 1.0, s.counters[b, 0] + 1]
         for i in range(N):
             if held0[i] >= 0:
                 continue
@@ -212,7 +228,8 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
                 overl[i] += touching
                 n_ab += touching and not s.contact_ab[b, i, q]
                 s.contact_ab[b, i, q] = touching
-        obs, nearest = observe(cfg, pos, vel, s.held[b], res, blocks, s.site[b].astype(np.float64), s.visited[b])
+        obs, nearest = observe(cfg, pos, vel, s.held[b], res, blocks, s.site[b].astype(np.float64), s.visited[b],
+                               s.reports[b].astype(np.float64), s.counters[b, 0] + 1)
         holding = s.held[b] >= 0
         H = holding.sum() if cfg.hold_reward == "holding" else n_pick
         dist = np.where(holding, np.linalg.norm(pos, axis=1), np.nan_to_num(nearest, nan=0.0))
@@ -243,5 +260,6 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
 def reference_observe(cfg: ForagingConfig, state: WorldState) -> np.ndarray:
     return np.array([observe(cfg, state.pos[b].astype(np.float64), state.vel[b].astype(np.float64), state.held[b],
                              state.res_pos[b].astype(np.float64), state.blocks[b].astype(np.float64),
-                             state.site[b].astype(np.float64), state.visited[b])[0]
+                             state.site[b].astype(np.float64), state.visited[b],
+                             state.reports[b].astype(np.float64), state.counters[b, 0])[0]
                      for b in range(state.n_worlds)])

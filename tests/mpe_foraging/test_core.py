@@ -213,6 +213,43 @@ def test_a_mid_episode_start_ends_when_what_was_left_is_collected():
     assert w.state.counter("collected")[0] == 1  # what this episode collected, not what was taken before it
 
 
+def test_recruitment_observes_the_nearest_live_report_of_a_rich_site():
+    # agent 0 holds a resource it picked up at (1.5, 1.5), where it sensed 4 others: depositing reports that site;
+    # agent 1 holds one from a poor site (1 other sensed): its deposit reports nothing
+    w = scene([[0.7, 0.0], [-0.7, 0.0], [3.0, -3.0]], resources=[[4.0, 4.0]], held=[1, 2, -1],
+              vel=[[-2.0, 0.0], [2.0, 0.0], [0.0, 0.0]], contact_force=0.0, recruitment=True,
+              recruit_decay_per_step=0.1)
+    L, s = w.layout, w.state
+    assert L.dim == L.blocks.stop + 4 and L.names()[-4:] == ["recruit_dx", "recruit_dy", "recruit_present",
+                                                            "recruit_strength"]
+    s.site[0, 0] = [1.5, 1.5, 1.0, 4.0]
+    s.site[0, 1] = [-2.0, 0.5, 1.0, 1.0]
+    assert np.all(w.observe()[0, :, L.recruit] == 0)
+    res = run(w, [[MX, PX, NOOP]])
+    assert res.deposits[0] == 2
+    assert s.reports[0, 0].tolist() == [1.5, 1.5, 1.0, 1.0] and s.reports[0, 1, 2] == 0  # made at step 1
+    for i in range(3):  # every agent sees it, at full strength on the step it is made
+        np.testing.assert_allclose(w.obs[0, i, L.recruit], [1.5 - s.pos[0, i, 0], 1.5 - s.pos[0, i, 1], 1, 1],
+                                   atol=1e-6)
+    run(w, NOOP, 10)  # 10 steps old: strength exp(-0.1 x 10)
+    np.testing.assert_allclose(w.obs[0, 2, L.recruit][3], np.exp(-1.0), rtol=1e-6)
+    # a second report nearer agent 2 wins for agent 2, the first stays nearest for agent 0
+    s.reports[0, 1] = [3.0, -2.5, 1.0, 11.0]
+    obs = w.observe()
+    np.testing.assert_allclose(obs[0, 2, L.recruit], [0.0, 0.5, 1, 1], atol=1e-6)
+    np.testing.assert_allclose(obs[0, 0, L.recruit][:2], [1.5 - s.pos[0, 0, 0], 1.5 - s.pos[0, 0, 1]], atol=1e-6)
+    # a report is gone once its strength is below 0.05: after floor(ln 20 / 0.1) = 29 steps
+    s.reports[0, 1, 2] = 0
+    run(w, NOOP, 18)  # step 29: age 28
+    assert w.obs[0, 0, L.recruit][2] == 1
+    run(w, NOOP)  # age 29: exp(-2.9) = 0.055
+    np.testing.assert_allclose(w.obs[0, 0, L.recruit][3], np.exp(-2.9), rtol=1e-5)
+    run(w, NOOP)  # age 30: exp(-3.0) = 0.0498
+    assert np.all(w.obs[0, :, L.recruit] == 0)
+    w.reset([1])
+    assert np.all(w.state.reports == 0) and make_config().recruitment is False  # off by default
+
+
 # -------------------------------------------------------------------------------------------- reward
 def test_reward_hand_computed_empty_and_holding():
     # agent 0 empty, nearest resource 0.5 m away; agent 1 holding at 3 m from the nest; no contacts
@@ -386,7 +423,8 @@ def test_kernel_matches_reference_dense_with_blocks_and_sharing():
     # a small crowded world: many pick-ups, deposits, contacts and sensed blocks
     cfg = make_config(layout="clustered", n_resources=64, n_blocks=6, arena_half_size_m=2.4, nest_radius_m=0.3,
                       block_region_half_m=1.6, share_detections=True, site_memory=True, team_map=True,
-                      max_steps=40, metrics_interval=10)
+                      recruitment=True, recruit_min_richness=1, recruit_decay_per_step=0.1, max_steps=40,
+                      metrics_interval=10)
     picks, deps = _compare(cfg, worlds=8, steps=80)
     assert picks > 10 and deps > 0
 
