@@ -54,9 +54,9 @@ def foraging_venv(env_id: str, n_envs: int, seed: int | None = None, **env_kwarg
 
 
 def make_venv(algo: str, env_id: str, n_envs: int, seed: int | None = None, env_kwargs: dict | None = None,
-              monitor_file: str | None = None, append_monitor: bool = False) -> VecEnv:
+              monitor_file: str | None = None, append_monitor: bool = False, resumed_at: int | None = None) -> VecEnv:
     """The training/evaluation VecEnv of ``algo`` on ``env_id``, under VecMonitor (``append_monitor``: keep the rows
-    an earlier segment of the run wrote to ``monitor_file``)."""
+    an earlier segment of the run wrote to ``monitor_file``, up to the checkpoint at ``resumed_at`` transitions)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     kwargs = harness_env_kwargs(algo, env_kwargs)
@@ -67,14 +67,42 @@ def make_venv(algo: str, env_id: str, n_envs: int, seed: int | None = None, env_
             earlier = f.read()
     monitored = VecMonitor(venv, filename=monitor_file)
     if earlier and b"\n" in earlier:
-        keep_monitor_rows(monitored, earlier)
+        keep_monitor_rows(monitored, earlier, resumed_at)
     monitored.config = venv.config
     return monitored
 
 
-def keep_monitor_rows(monitored: VecMonitor, earlier: bytes) -> None:
-    """A resumed run's monitor.csv keeps the rows of its earlier segments: they are put back and the new segment's
-    rows appended, their time column ``t`` counted from the first segment's start (the file's header line)."""
+def monitor_rows_until(earlier: bytes, transitions: int | None) -> bytes:
+    """The lines of a monitor.csv (its two header lines and whole rows) whose episodes ended by the checkpoint at
+    ``transitions``: the longest run of rows whose lengths ``l`` sum to at most that. The episodes a killed run
+    finished after its last checkpoint are played again from the checkpoint on resume, so their rows would
+    otherwise appear twice. A row a kill cut short is dropped, not kept half."""
+    whole = earlier[:earlier.rfind(b"\n") + 1]
+    if transitions is None:
+        return whole
+    lines = whole.split(b"\n")[:-1]
+    if len(lines) < 2:
+        return whole
+    try:
+        col = lines[1].decode().split(",").index("l")
+    except ValueError:
+        return whole  # not a monitor header: keep the file as it was
+    kept, total = lines[:2], 0
+    for line in lines[2:]:
+        try:
+            total += int(float(line.decode().split(",")[col]))
+        except (ValueError, IndexError):
+            break
+        if total > transitions:
+            break
+        kept.append(line)
+    return b"\n".join(kept) + b"\n"
+
+
+def keep_monitor_rows(monitored: VecMonitor, earlier: bytes, resumed_at: int | None = None) -> None:
+    """A resumed run's monitor.csv keeps the rows of its earlier segments up to the checkpoint it resumes from
+    (``monitor_rows_until``): they are put back and the new segment's rows appended, their time column ``t``
+    counted from the first segment's start (the file's header line)."""
     import json
 
     from stable_baselines3.common.monitor import ResultsWriter
@@ -82,7 +110,7 @@ def keep_monitor_rows(monitored: VecMonitor, earlier: bytes) -> None:
     path = monitored.results_writer.file_handler.name
     monitored.results_writer.close()
     with open(path, "wb") as f:
-        f.write(earlier[:earlier.rfind(b"\n") + 1])  # a row a kill cut short is dropped, not kept half
+        f.write(monitor_rows_until(earlier, resumed_at))
     monitored.results_writer = ResultsWriter(path, extra_keys=monitored.info_keywords, override_existing=False)
     try:
         monitored.t_start = float(json.loads(earlier.split(b"\n", 1)[0][1:])["t_start"])

@@ -28,7 +28,8 @@ from maac_sb3.common.vec_env import config_for
 from maac_sb3.harness.algorithms import get
 from maac_sb3.harness.envs import check_env_id, harness_env_kwargs, make_venv
 from maac_sb3.harness.errors import HarnessError
-from maac_sb3.harness.runs import checkpoint_buffer, latest_checkpoint, recorded_world, write_manifest
+from maac_sb3.harness.runs import (checkpoint_buffer, checkpoint_steps, latest_checkpoint, recorded_world,
+                                   write_manifest)
 from maac_sb3.harness.samplers import create_sampler
 
 # keys the zoo consumes itself before the rest reaches the algorithm's constructor, and that our envs honour
@@ -103,8 +104,9 @@ class ForagingExperimentManager(ExperimentManager):
         monitor = os.path.join(log_dir, "monitor.csv") if log_dir else None
         kwargs = self.eval_env_kwargs if eval_env else self.env_kwargs
         seed = None if self.seed is None else self.seed + (EVAL_CALLBACK_OFFSET if eval_env else 0)
+        resumed_at = checkpoint_steps(self.trained_agent) if self.resume_dir is not None else None
         return make_venv(self.algo, self.env_id, n_envs, seed, kwargs, monitor,
-                         append_monitor=self.resume_dir is not None)
+                         append_monitor=self.resume_dir is not None, resumed_at=resumed_at)
 
     def create_callbacks(self):
         super().create_callbacks()

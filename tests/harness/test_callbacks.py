@@ -194,6 +194,29 @@ def test_a_resumed_monitor_drops_a_row_a_kill_cut_short(tmp_path):
     assert len(lines) == 4 and lines[3].split(",")[1] == "5"  # the cut row is gone, the new episode follows
 
 
+def test_a_resumed_monitor_keeps_the_episodes_its_checkpoint_holds(tmp_path):
+    # a checkpoint at 250 transitions: the episodes after it (the third and fourth row) are played again on
+    # resume, so their rows go; the new segment's rows follow the first two
+    from maac_sb3.harness import make_venv
+    from maac_sb3.harness.envs import monitor_rows_until
+
+    text = b'#{"t_start": 1.0}\nr,l,t,collected\n1.0,100,2.0,3\n2.0,100,4.0,4\n3.0,100,6.0,5\n4.0,100,8.0,6\n'
+    assert monitor_rows_until(text, 250) == b'#{"t_start": 1.0}\nr,l,t,collected\n1.0,100,2.0,3\n2.0,100,4.0,4\n'
+    assert monitor_rows_until(text, 400) == text and monitor_rows_until(text, None) == text
+    assert monitor_rows_until(text, 99).count(b"\n") == 2  # the header alone
+    path = tmp_path / "monitor.csv"
+    path.write_bytes(text.replace(b",collected", b"").replace(b",3\n", b"\n").replace(b",4\n", b"\n")
+                     .replace(b",5\n", b"\n").replace(b",6\n", b"\n"))
+    venv = make_venv("ddsa", "ForagingSemiClustered-v0", 1, seed=0, env_kwargs={"max_steps": 5},
+                     monitor_file=str(path), append_monitor=True, resumed_at=250)
+    venv.reset()
+    for _ in range(5):
+        venv.step(np.zeros((1, 6, 2), np.float32))
+    venv.close()
+    lines = path.read_text().splitlines()
+    assert lines[2:4] == ["1.0,100,2.0", "2.0,100,4.0"] and len(lines) == 5 and lines[4].split(",")[1] == "5"
+
+
 def test_resume_reads_the_run_from_its_folder_name(tmp_path):
     from maac_sb3.harness import HarnessError, run_folder_name
     from maac_sb3.train import prepare_argv
