@@ -272,6 +272,33 @@ def snapshot(name: str, marks: set[int]) -> None:
                                  manifest=json.loads(manifest.read_text()) if manifest.exists() else None)
 
 
+SIGNALS = ("foraging/collected", "foraging/agent_collisions", "train/critic_loss", "train/q_mean", "train/policy_loss",
+           "train/entropy", "train/attention_entropy", "train/critic_grad_norm", "train/policy_grad_norm")
+SIGNAL_BIN = 10_000  # transitions per row of a run's exported training signals
+
+
+def signals_csv(name: str) -> Path:
+    return C.RESULTS / "grid_signals" / f"{name}.csv"
+
+
+def export_signals(name: str) -> None:
+    """A grid run's training signals from its TensorBoard log (the critic's loss and Q, the policies' loss and
+    entropy, the attention's entropy, gradient norms, the training episodes' collections), averaged over bins of
+    SIGNAL_BIN transitions into benchmarks/results/paper/grid_signals/<name>.csv: a small committed trace that
+    outlives the run folder, for reading a run's turns after it is gone. Kept as committed when the log is gone."""
+    curve = C.learning_curve(ablation_run(name), SIGNALS)
+    if not curve:
+        return
+    bins: dict[int, dict[str, list[float]]] = {}
+    for row in curve:
+        b = bins.setdefault((row["step"] // SIGNAL_BIN + 1) * SIGNAL_BIN, {})
+        for tag, value in row.items():
+            if tag != "step":
+                b.setdefault(tag, []).append(value)
+    C.write_csv(signals_csv(name), [{"transitions": k, **{tag: round(sum(v) / len(v), 5) for tag, v in bins[k].items()}}
+                                    for k in sorted(bins)])
+
+
 def seeds_table(by_run: dict[str, list[dict]]) -> list[str]:
     """Rows trained with more than one seed: each seed's best-on-validation checkpoint on the test worlds, and their
     mean with a 95 % CI over training seeds (Student t over the seeds' means, so it holds the spread between seeds
@@ -320,6 +347,7 @@ def grid_report(episodes: int, remeasure: bool = False) -> str:
         best = max(rs, key=lambda r: float(r["validation"]))
         last = max(rs, key=lambda r: int(r["transitions"]))
         snapshot(name, {int(best["transitions"]), int(last["transitions"])})
+        export_signals(name)
         lines.append(f"| {name} | {ABLATIONS[name].note} | {int(best['transitions']):,} | "
                      f"{cell(best, 'validation')} | {cell(best, 'argmax_at_1000')} | {cell(best, 'sampled_at_1000')} | "
                      f"{cell(last, 'argmax_at_1000')} ({int(last['transitions']) // 1000}k) | "

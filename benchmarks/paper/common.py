@@ -145,8 +145,13 @@ def train(name: str) -> None:
     publish(run)
 
 
-def learning_curve(run: Run) -> list[dict]:
-    """``foraging/collected`` and ``rollout/ep_rew_mean`` per logged step, from the run's TensorBoard log."""
+CURVE_TAGS = ("foraging/collected", "rollout/ep_rew_mean", "ga/best_so_far", "foraging/agent_collisions",
+              "foraging/block_collisions")
+
+
+def learning_curve(run: Run, tags: tuple[str, ...] = CURVE_TAGS) -> list[dict]:
+    """The scalars ``tags`` (default: the foraging metrics and ``rollout/ep_rew_mean``) per logged step, from the
+    run's TensorBoard log."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     tb_root = ROOT / run.folder / "tb" / run.env
@@ -155,8 +160,7 @@ def learning_curve(run: Run) -> list[dict]:
     for folder in tag_runs:
         acc = EventAccumulator(str(folder), size_guidance={"scalars": 0})
         acc.Reload()
-        for tag in ("foraging/collected", "rollout/ep_rew_mean", "ga/best_so_far", "foraging/agent_collisions",
-                    "foraging/block_collisions"):
+        for tag in tags:
             if tag in acc.Tags()["scalars"]:
                 for e in acc.Scalars(tag):
                     rows.setdefault(int(e.step), {"step": int(e.step)})[tag] = float(e.value)
