@@ -101,6 +101,10 @@ ABLATIONS = {
     "n48_spu200_recruit": grid("the centre plus shared recruitment: each robot observes the nearest site that a robot "
                                "reported rich on its way home, and how fresh the report is (world option recruitment; "
                                "tested with it too)", "n_resources:48", "recruitment:True"),
+    "n48_spu200_anneal": grid("the centre with its entropy weight annealed: reward_scale from 100 to 1000 over the run "
+                              "(alpha 0.01 to 0.001), so the policies it is tested by argmax become near-deterministic "
+                              "in training too (MAAC option reward_scale_final)", "n_resources:48",
+                              params=("steps_per_update:200", "reward_scale_final:1000")),
     "n48_len200_spu200": grid("48 training resources, 200-step training episodes (the paper code's 48-resource run), "
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }

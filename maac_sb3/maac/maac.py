@@ -64,6 +64,9 @@ class MAAC(OffPolicyAlgorithm):
         it (reference ``steps_per_update`` 100: 4 rounds per 100 transitions); with None, every ``train`` call
         runs ``gradient_steps`` rounds (SB3's rule; -1 = as many as collected steps)
     :param reward_scale: scales the entropy term: alpha = 1 / reward_scale (reference 100)
+    :param reward_scale_final: None (reference): reward_scale stays; a float: reward_scale moves geometrically
+        from ``reward_scale`` at the start of the run to this at its budget (training progress, as SB3's
+        schedules read it), so alpha anneals and the policies sharpen towards the argmax they are tested by
     :param attention_reg: weight of the attention-logit L2 term (reference 1e-3)
     :param policy_reg: weight of the policy-logit L2 term (reference 1e-3)
     :param critic_max_grad_norm: critic gradient clip; None: 10 * n_agents (reference)
@@ -114,6 +117,7 @@ class MAAC(OffPolicyAlgorithm):
         gradient_steps: int = 4,
         steps_per_update: int | None = 100,
         reward_scale: float = 100.0,
+        reward_scale_final: float | None = None,
         attention_reg: float = 1e-3,
         policy_reg: float = 1e-3,
         critic_max_grad_norm: float | None = None,
@@ -147,6 +151,7 @@ class MAAC(OffPolicyAlgorithm):
         self.critic_learning_rate = critic_learning_rate
         self.steps_per_update = steps_per_update
         self.reward_scale = reward_scale
+        self.reward_scale_final = reward_scale_final
         self.attention_reg = attention_reg
         self.policy_reg = policy_reg
         self.critic_max_grad_norm = critic_max_grad_norm
@@ -170,6 +175,8 @@ class MAAC(OffPolicyAlgorithm):
             ("tau", self.tau, 0.0 <= self.tau <= 1.0, "a float in [0, 1]"),
             ("gamma", self.gamma, 0.0 <= self.gamma <= 1.0, "a float in [0, 1]"),
             ("reward_scale", self.reward_scale, self.reward_scale > 0, "a float > 0 (alpha = 1/reward_scale)"),
+            ("reward_scale_final", self.reward_scale_final, self.reward_scale_final is None
+             or self.reward_scale_final > 0, "None or a float > 0 (the reward_scale at the end of the run)"),
             ("policy_gradient", self.policy_gradient, self.policy_gradient in POLICY_GRADIENTS,
              f"one of {POLICY_GRADIENTS}"),
             ("steps_per_update", self.steps_per_update,
@@ -278,11 +285,19 @@ class MAAC(OffPolicyAlgorithm):
         return Batch(obs, next_obs, actions, F.one_hot(actions, self.n_actions).float(), self.agent_rewards(data),
                      1.0 - data.dones.view(1, -1), batch_moments(obs), batch_moments(next_obs))
 
+    def alpha(self) -> float:
+        """The entropy weight now: 1 / reward_scale, or with ``reward_scale_final`` 1 / (reward_scale x
+        (reward_scale_final / reward_scale) ** progress), progress = 1 - SB3's progress remaining (0 -> 1)."""
+        if self.reward_scale_final is None:
+            return 1.0 / self.reward_scale
+        progress = min(max(1.0 - self._current_progress_remaining, 0.0), 1.0)
+        return 1.0 / (self.reward_scale * (self.reward_scale_final / self.reward_scale) ** progress)
+
     def td_target(self, batch: Batch) -> tuple[th.Tensor, PolicySample]:
         """``y_i = r_i + gamma (1 - d) Q'_i(o', a') - log pi'_i(a'_i | o'_i) / reward_scale`` with a' drawn from the
         target policies (paper eq. 2 as the reference codes it; ``entropy_in_bootstrap`` puts the entropy term
         inside the discounted bracket). Returns y (N, B) and the draw."""
-        alpha = 1.0 / self.reward_scale
+        alpha = self.alpha()
         with th.no_grad(), self._autocast():
             next_pi = sample_actions(self.actor_target(batch.next_obs, batch.next_moments).float())
             next_onehot = F.one_hot(next_pi.actions, self.n_actions).float()
@@ -314,14 +329,14 @@ class MAAC(OffPolicyAlgorithm):
         self.critic.optimizer.step()
         return {"critic_loss": critic_loss.item(), "attention_reg_loss": attention_loss.item(),
                 "attention_entropy": attention_entropy(out.attention.float()).item(), "q_mean": q.mean().item(),
-                "critic_grad_norm": float(grad_norm)}
+                "critic_grad_norm": float(grad_norm), "alpha": self.alpha()}
 
     def policy_objective(self, batch: Batch) -> tuple[th.Tensor, dict[str, th.Tensor]]:
         """Each agent's policy loss (N,) on a fresh draw from the current policies (paper eq. 3-4):
         ``mean[log pi_i(a_i) (log pi_i(a_i)/reward_scale - (Q_i(o, a) - b_i))] + policy_reg mean(logits^2)`` with
         the counterfactual baseline ``b_i = sum_c pi_i(c | o_i) Q_i(o, (a_-i, c))`` (``"expected"``: the exact
         expectation over agent i's actions instead of one draw)."""
-        alpha = 1.0 / self.reward_scale
+        alpha = self.alpha()
         with self._autocast():
             logits = self.actor(batch.obs, batch.moments).float()
         pi = sample_actions(logits)

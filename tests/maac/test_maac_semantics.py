@@ -71,6 +71,26 @@ def test_maac_target_contains_the_entropy_term(entropy_in_bootstrap):
     assert th.all(next_pi.log_pi < 0)
 
 
+def test_maac_entropy_weight_anneals_from_reward_scale_to_its_final_value():
+    # alpha = 1/reward_scale throughout by default; with reward_scale_final the scale moves geometrically over
+    # the run's progress, and the target and the policy loss use the current value
+    assert small_model(reward_scale=7.0).alpha() == 1 / 7.0
+    model = small_model(reward_scale=100.0, reward_scale_final=1000.0)
+    for remaining, scale in ((1.0, 100.0), (0.5, 1000.0 ** 0.5 * 10.0), (0.0, 1000.0), (-0.2, 1000.0)):
+        model._current_progress_remaining = remaining
+        assert model.alpha() == pytest.approx(1 / scale)
+    fill_buffer(model)
+    batch = model.prepare_batch(model.replay_buffer.sample(64))
+    model._current_progress_remaining = 0.0
+    th.manual_seed(5)
+    target, next_pi = model.td_target(batch)
+    next_q = model.critic_target(batch.next_obs, F.one_hot(next_pi.actions, 5).float(), batch.next_moments).q
+    th.testing.assert_close(target, batch.rewards + model.gamma * batch.not_done * next_q - next_pi.log_pi / 1000.0)
+    assert model.critic_update(batch)["alpha"] == 1 / 1000.0  # what train/alpha logs
+    with pytest.raises(ValueError, match="reward_scale_final"):
+        small_model(reward_scale_final=0.0)
+
+
 def test_maac_targets_move_by_exactly_tau(model):
     model.tau = 0.25
     before = {name: p.detach().clone() for name, p in model.policy.named_parameters()}
