@@ -15,6 +15,11 @@ and by sampling, beside CPFA and DDSA, on ForagingSemiClustered-v0's test worlds
 * `longest rest`: the longest run of consecutive resting steps of any robot, in steps;
 * `free & sensing`: robot-steps with nothing held and at least one resource in sensing range.
 
+A reactive reference controller runs beside them, with MAAC's discrete actions and speed: a robot holding a
+resource heads home, one that senses a resource heads for the nearest, each along the axis of the larger offset;
+one that does neither takes a uniformly random move each step. It is deterministic wherever a MAAC robot traps
+itself, and never does.
+
 The evaluator reads the world's state (the controllers never do). Writes benchmarks/results/paper/maac_traps.{md,csv}.
 """
 
@@ -67,6 +72,27 @@ def measure(model, episodes: int, deterministic: bool, **world) -> dict:
             "longest_rest": longest, "free_sensing_pct": 100 * free_sensing / steps}
 
 
+class Reactive:
+    """The reactive reference controller (module docstring), with SB3's ``predict``; seeded, for joint (B, N, D)
+    observations of the default observation layout."""
+
+    def __init__(self, seed: int = 0):
+        from mpe_foraging import ForagingConfig, ObservationLayout
+
+        self.layout = ObservationLayout.from_config(ForagingConfig())
+        self.rng = np.random.default_rng(seed)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        L = self.layout
+        nearest = L.sensed_resources(obs)[..., 0, :]
+        holding = obs[..., L.own_holding] > 0.5
+        sensing = nearest[..., 2] > 0
+        dx = np.where(holding, -obs[..., 0], nearest[..., 0])
+        dy = np.where(holding, -obs[..., 1], nearest[..., 1])
+        toward = np.where(np.abs(dx) >= np.abs(dy), np.where(dx > 0, 1, 2), np.where(dy > 0, 3, 4))
+        return np.where(holding | sensing, toward, self.rng.integers(1, 5, toward.shape)), state
+
+
 def grid_models() -> list[tuple[str, object, dict]]:
     """(label, policy, test world) of each seed-0 grid row's best-on-validation snapshot that is committed."""
     from maac_sb3.maac.snapshot import load_policy_snapshot
@@ -96,6 +122,7 @@ def run(episodes: int = C.EPISODES) -> str:
     for label, model, world in maac + grid_models():
         for mode, deterministic in (("argmax", True), ("sampled", False)):
             rows.append({"controller": f"{label} {mode}", **measure(model, episodes, deterministic, **world)})
+    rows.append({"controller": "reactive reference", **measure(Reactive(), episodes, True)})
     for label, name in (("CPFA", "cpfa_semi"), ("DDSA", "ddsa")):
         if C.available(name):
             rows.append({"controller": label, **measure(load_for_predict(C.RUNS[name].algo, str(C.model_path(name))),
