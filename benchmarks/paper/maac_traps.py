@@ -128,7 +128,9 @@ def run(episodes: int = C.EPISODES) -> str:
             rows.append({"controller": label, **measure(load_for_predict(C.RUNS[name].algo, str(C.model_path(name))),
                                                         episodes, True, action_mode="velocity")})
     C.write_csv(C.RESULTS / "maac_traps.csv", rows)
-    lines = [C.seeds_line(episodes), "",
+    last = C.SEED + episodes - 1
+    lines = [f"{episodes} seeded {C.MAX_STEPS}-step episodes per row (world seeds {C.SEED}..{last}, the same for every "
+             "controller); every column is a mean over the episodes and their robots.", "",
              "| controller | collected by 1000 | trapped | at rest | no-op at rest | longest rest (steps) | "
              "free & sensing |", "|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
