@@ -20,6 +20,8 @@ default: &paper
                              # (docs/results.md §5: benchmarks/paper/ablations.py --grid-only)
   learning_rate: 0.001       # pi_lr
   buffer_size: 1000000       # buffer_length
+  optimize_memory_usage: true  # each observation stored once, episode ends kept aside: 1.21 GiB per 1M, not 2.31
+                               # (the same samples; benchmarks/replay_memory.py)
   learning_starts: 1024      # updates begin once batch_size transitions are stored
   batch_size: 1024
   tau: 0.001

@@ -4,6 +4,12 @@ The reference standardises each agent's rewards with the mean and standard devia
 filled buffer on every sample (docs/reference.md §1.6). Recomputing them costs O(capacity) per sample
 (15 ms at 1M entries); this buffer keeps float64 running sums of r and r^2 per agent, updated as rows are
 written and overwritten, so the same statistics cost O(n_agents) per sample.
+
+``optimize_memory_usage=True`` stores each observation once, as SB3's flag does (the next observation of a
+transition is the observation of the env's next row), which halves the buffer. Unlike SB3's, it keeps time
+limits: the last transition of an episode keeps its true final observation aside (one per finished episode),
+because the next row holds the first observation of the env's next episode. SB3 refuses the two together
+(its issue #934); here they give the same samples as the plain buffer.
 """
 
 from __future__ import annotations
@@ -37,9 +43,13 @@ class MAACReplayBuffer(ReplayBuffer):
     def __init__(self, buffer_size: int, observation_space: spaces.Box, action_space: spaces.MultiDiscrete,
                  device: th.device | str = "auto", n_envs: int = 1, optimize_memory_usage: bool = False,
                  handle_timeout_termination: bool = True):
+        # SB3 refuses optimize_memory_usage with handle_timeout_termination (its issue #934: an episode's final
+        # observation is overwritten by the next episode's first); this buffer keeps those finals aside instead
         super().__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs,
                          optimize_memory_usage=optimize_memory_usage,
-                         handle_timeout_termination=handle_timeout_termination)
+                         handle_timeout_termination=handle_timeout_termination and not optimize_memory_usage)
+        self.handle_timeout_termination = handle_timeout_termination
+        self.final_observations: dict[tuple[int, int], np.ndarray] = {}  # (row, env) -> an episode's last next obs
         self.n_agents = check_spaces(observation_space, action_space)[0]
         self.agent_rewards = np.zeros((self.buffer_size, self.n_envs, self.n_agents), dtype=np.float32)
         self._reward_sum = np.zeros(self.n_agents, dtype=np.float64)
@@ -55,7 +65,25 @@ class MAACReplayBuffer(ReplayBuffer):
         rows64 = rows.astype(np.float64)
         self._reward_sum += rows64.sum(0)
         self._reward_sq_sum += np.square(rows64).sum(0)
+        if self.optimize_memory_usage:
+            row = self.pos
+            if self.pos > 0 or self.full:
+                self._keep_cut_trajectories((row - 1) % self.buffer_size)
+            for env in range(self.n_envs):
+                self.final_observations.pop((row, env), None)  # the row's earlier transition is overwritten
+                if done[env]:  # the next row will hold the env's next episode: keep this one's last observation
+                    self.final_observations[(row, env)] = np.array(next_obs[env])
         super().add(obs, next_obs, action, reward, done, infos)
+
+    def _keep_cut_trajectories(self, prev: int) -> None:
+        """SB3's ``learn`` marks the last stored transition done when it starts again with this flag on (its
+        issue #46: the next row would otherwise hand that transition the new episode's first observation). Its
+        true next observation is still in the row about to be written: keep it, and count the transition as
+        cut by a time limit, so it bootstraps from that observation as the plain buffer's does."""
+        for env in np.flatnonzero(self.dones[prev]):
+            if (prev, int(env)) not in self.final_observations:
+                self.final_observations[(prev, int(env))] = np.array(self.observations[self.pos, env])
+                self.timeouts[prev, env] = 1.0
 
     # --- pickling (save_replay_buffer / load_replay_buffer): the filled rows only --------------------------
     ROW_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts", "agent_rewards")
@@ -71,10 +99,14 @@ class MAACReplayBuffer(ReplayBuffer):
         if not self.full:
             state["_capacity_rows"] = {k: state[k].shape for k in self._row_arrays()}
             for k in state["_capacity_rows"]:
-                state[k] = state[k][: self.pos]  # a contiguous view: pickled without a copy
+                # a contiguous view: pickled without a copy (with optimize_memory_usage the row after the last
+                # holds the newest next observation)
+                keep = self.pos + 1 if k == "observations" and self.optimize_memory_usage else self.pos
+                state[k] = state[k][:keep]
         return state
 
     def __setstate__(self, state: dict) -> None:
+        state.setdefault("final_observations", {})  # a buffer pickled before they were kept
         shapes = state.pop("_capacity_rows", {})
         for k, shape in shapes.items():
             filled = state[k]
@@ -99,6 +131,8 @@ class MAACReplayBuffer(ReplayBuffer):
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
         if self.optimize_memory_usage:
             next_obs = self.observations[(batch_inds + 1) % self.buffer_size, env_indices]
+            for k in np.flatnonzero(self.dones[batch_inds, env_indices]):  # an episode's last transition
+                next_obs[k] = self.final_observations[(int(batch_inds[k]), int(env_indices[k]))]
         else:
             next_obs = self.next_observations[batch_inds, env_indices]
         dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])

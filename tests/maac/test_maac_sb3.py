@@ -206,3 +206,58 @@ def test_maac_zip_records_its_world_and_evaluation_reads_it(tmp_path):
     # a model file alone: tested in the env id's world (256 resources), with the robots it trained with
     kwargs = evaluation_env_kwargs("maac", None, "ForagingSemiClustered-v0", None, 1000, str(tmp_path / "m.zip"))
     assert kwargs["site_memory"] is True and "n_resources" not in kwargs and kwargs["max_steps"] == 1000
+
+
+def test_maac_replay_buffer_stores_observations_once_and_keeps_episode_ends():
+    # optimize_memory_usage keeps one copy of each observation and the final observation of every episode
+    # aside: with time limits (which SB3 refuses with its flag) it samples what the plain buffer samples
+    import pickle
+
+    from maac_sb3.maac.buffers import MAACReplayBuffer
+
+    env = small_env(n_envs=3, seed=4, max_steps=7)
+    plain, shared = (MAACReplayBuffer(150, env.observation_space, env.action_space, "cpu", n_envs=3,
+                                      optimize_memory_usage=flag) for flag in (False, True))
+    assert not hasattr(shared, "next_observations") and shared.handle_timeout_termination
+    rng = np.random.default_rng(0)
+    obs = env.reset()
+
+    def same_samples(buffers, indices):
+        for inds in indices:
+            got = []
+            for b in buffers:
+                np.random.seed(7)
+                got.append(b._get_samples(inds))
+            for other in got[1:]:
+                for x, y in zip(got[0], other):
+                    th.testing.assert_close(x, y, rtol=0, atol=0)
+
+    ends = 0
+    for t in range(130):  # 50 rows: the buffer wraps more than twice
+        actions = rng.integers(0, 5, (3, env.config.n_agents))
+        new_obs, rewards, dones, infos = env.step(actions)
+        next_obs = new_obs.copy()
+        for i in np.flatnonzero(dones):  # what SB3's _store_transition stores
+            next_obs[i] = infos[i]["terminal_observation"]
+        ends += dones.sum()
+        for b in (plain, shared):
+            b.add(obs, next_obs, actions, rewards, dones, infos)
+        obs = new_obs
+        if t == 30:  # not yet full: every filled row, and a pickled copy samples the same
+            same_samples([plain, shared, pickle.loads(pickle.dumps(shared))], [np.arange(31)])
+    assert shared.full and ends > 40 and shared.timeouts.sum() > 0
+    valid = np.array([r for r in range(50) if r != shared.pos])  # the row at pos holds the newest next obs
+    same_samples([plain, shared], [valid, valid[::-1]])
+    # SB3's learn() marks the last transition done when it starts again with the flag on (its issue #46); the
+    # next add keeps that transition's true next observation, so it still samples as the plain buffer's
+    last = (shared.pos - 1) % 50
+    shared.dones[last] = 1.0
+    fresh = env.reset()
+    actions = rng.integers(0, 5, (3, env.config.n_agents))
+    new_obs, rewards, dones, infos = env.step(actions)
+    for b in (plain, shared):
+        b.add(fresh, new_obs, actions, rewards, dones, infos)
+    same_samples([plain, shared], [np.array([last, (last + 1) % 50])])
+    assert len(shared.final_observations) <= 3 * 50 // 7 + 6  # one per finished episode still in the buffer
+    assert shared.observations.nbytes + sum(v.nbytes for v in shared.final_observations.values()) \
+        < 0.7 * (plain.observations.nbytes + plain.next_observations.nbytes)
