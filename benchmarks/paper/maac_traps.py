@@ -42,6 +42,9 @@ def measure(model, episodes: int, deterministic: bool, **world) -> dict:
     from maac_sb3.common.vec_env import ForagingVecEnv
     from mpe_foraging import ObservationLayout
 
+    import torch as th
+
+    th.manual_seed(0)  # the sampled rows draw their actions from torch's generator: the same draws every run
     env = ForagingVecEnv(episodes, ENV_ID, **{**world, "max_steps": C.MAX_STEPS})
     layout = ObservationLayout.from_config(env.config)
     seed_worlds(env, C.SEED + np.arange(episodes))
