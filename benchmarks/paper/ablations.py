@@ -28,8 +28,8 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
     for n in n48 n48_len200_spu200; do python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --grid-only
 
-Then training seeds 1 and 2 of the rows that lead (``<row>_s1``, ``<row>_s2``: n48_spu200 and
-n48_spu200_site so far); the table adds each group's mean over its seeds, with a 95 % CI over the seeds.
+Then training seeds 1 and 2 of the rows that lead (``<row>_s1``, ``<row>_s2``: n48_spu200,
+n48_spu200_site and n48_spu200_anneal so far); the table adds each group's mean over its seeds, with a 95 % CI over the seeds.
 """
 
 from __future__ import annotations
@@ -109,7 +109,7 @@ ABLATIONS = {
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }
 # training seeds 1 and 2 of the rows that lead, so a difference counts only beyond the spread between seeds
-for _base in ("n48_spu200", "n48_spu200_site"):
+for _base in ("n48_spu200", "n48_spu200_site", "n48_spu200_anneal"):
     for _seed in (1, 2):
         ABLATIONS[f"{_base}_s{_seed}"] = replace(ABLATIONS[_base], note=f"{ABLATIONS[_base].note}; training seed "
                                                  f"{_seed}", seed=_seed)
