@@ -29,7 +29,8 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
     python benchmarks/paper/ablations.py --grid-only
 
 Then training seeds 1 and 2 of the rows that lead (``<row>_s1``, ``<row>_s2``: n48_spu200,
-n48_spu200_site and n48_spu200_anneal so far); the table adds each group's mean over its seeds, with a 95 % CI over the seeds.
+n48_spu200_site and n48_spu200_anneal so far); the table adds each group's mean over its seeds, with a 95 % CI
+over the seeds.
 """
 
 from __future__ import annotations
