@@ -39,6 +39,8 @@ PRESETS = [
            "100-step episodes, 4 update rounds per 200 transitions"),
     Preset("+ site memory", "n48_spu200_site", "the centre plus site memory (world option site_memory)"),
     Preset("+ team map", "n48_spu200_team", "the centre plus the team map (world option team_map)"),
+    Preset("+ annealed entropy", "n48_spu200_anneal", "the centre with alpha annealed from 0.01 to 0.001 over the "
+           "run (MAAC option reward_scale_final 1000)"),
     Preset("+ shared recruitment", "n48_spu200_recruit", "the centre plus shared recruitment (world option "
            "recruitment)"),
     Preset("+ mid-episode starts", "n48_spu200_mid", "the centre plus mid-episode starts in training (world option "
@@ -77,6 +79,9 @@ def evaluate_snapshot(path, env_id: str, episodes: int, deterministic: bool):
     from maac_sb3.maac.snapshot import load_policy_snapshot
     from mpe_foraging.lookup import config_for
 
+    import torch as th
+
+    th.manual_seed(0)  # sampled rows draw their actions from torch's generator: the same draws every run
     snap = load_policy_snapshot(str(path))
     world = config_for(env_id, **{**snap.meta.get("test_world", {}), "max_steps": C.MAX_STEPS})
     env = ForagingVecEnv(episodes, env_id, config=world)
