@@ -115,3 +115,43 @@ def test_ablation_grid_keeps_measured_rows_and_reports_best_on_validation(tmp_pa
     # selected on validation (200k), not on the test worlds (300k would win there); the last beside it
     assert "| 200,000 | 30.0 ± 1.0 | 28.0 ± 2.0 |" in best and "35.0 ± 2.0 (300k)" in best
     assert "kept from the committed ablation_grid.csv" in md
+
+
+def test_beyond_selects_each_seed_on_validation_and_gives_the_ci_over_seeds(tmp_path, monkeypatch):
+    import numpy as np
+
+    from benchmarks.paper import ablations as A
+    from benchmarks.paper import beyond as Bt
+
+    monkeypatch.setattr(C, "RESULTS", tmp_path)
+    rows = [{"name": n, "transitions": str(m), "validation": v} for n, m, v in
+            (("n48_spu200_site", 800_000, "40"), ("n48_spu200_site", 900_000, "60"), ("n48_spu200_site", 1_000_000,
+             "50"), ("n48_spu200_site_s1", 900_000, "30"), ("n48_spu200_site_s1", 1_000_000, "31"))]
+    C.write_csv(A.grid_csv(), rows)
+    assert Bt.best_marks() == {"n48_spu200_site": 900_000, "n48_spu200_site_s1": 1_000_000}
+    m, h, over = Bt.summary([np.array([10.0, 20.0]), np.array([30.0, 50.0])])  # seed means 15 and 40
+    assert (m, over) == (27.5, "seeds") and h == pytest.approx(C.mean_ci([15.0, 40.0])[1])
+    assert Bt.summary([np.array([1.0, 3.0])])[2] == "episodes"
+
+
+def test_trap_metrics_and_the_reactive_reference():
+    import numpy as np
+
+    from benchmarks.paper import maac_traps as T
+    from mpe_foraging import ForagingConfig, ObservationLayout
+
+    class Still:  # always no-op: trapped and at rest the whole episode
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.zeros(obs.shape[:2], int), state
+
+    r = T.measure(Still(), 2, True)
+    assert r["collected"] == 0 and r["trapped_pct"] == 100 and r["at_rest_pct"] > 99
+    assert r["noop_at_rest_pct"] == 100 and r["longest_rest"] >= 999
+    L = ObservationLayout.from_config(ForagingConfig())
+    obs = np.zeros((1, 3, L.dim), np.float32)
+    obs[0, 0, :2] = [2.0, 0.5]  # holding, east of the nest: heads west (-x)
+    obs[0, 0, L.own_holding] = 1
+    obs[0, 1, L.resources][:3] = [0.1, -0.3, 1.0]  # a sensed resource south: heads south (-y)
+    obs[0, 2, L.resources][:3] = [0.4, 0.2, 1.0]  # one east: +x
+    actions, _ = T.Reactive().predict(obs)
+    assert actions.tolist() == [[2, 4, 1]]
