@@ -161,7 +161,7 @@ def test_cli_killed_training_resumes_from_its_last_checkpoint_with_its_replay_bu
     # checkpoint recorded
     assert json.loads((run_dir / "manifest.json").read_text())["world"]["r_dis"] == -0.1
     rewrite_world(run_dir / f"rl_model_{last}_steps.zip", r_dis=-0.5)
-    monitor_before = (run_dir / "monitor.csv").read_text().splitlines()
+    monitor_before = (run_dir / "monitor.csv").read_bytes()
     # the same flags minus those that would change the run: it keeps its own hyperparameters, world and checkpoint
     # frequency (--save-freq is not given again)
     out = run("maac_sb3.train", "-f", str(logs), "--eval-freq", "-1", "-n", str(last + 400),
@@ -178,9 +178,14 @@ def test_cli_killed_training_resumes_from_its_last_checkpoint_with_its_replay_bu
     assert [s["budget_timesteps"] for s in manifest["segments"]] == [100000, last + 400]
     assert manifest["segments"][0]["seed"] == 1 and isinstance(manifest["segments"][1]["seed"], int)
     assert manifest["budget_timesteps"] == last + 400
-    # monitor.csv keeps the killed segment's episodes and appends the resumed one's, in one time line
+    # monitor.csv keeps the killed segment's episodes up to the checkpoint (those after it are played again) and
+    # appends the resumed one's, in one time line
+    from maac_sb3.harness.envs import monitor_rows_until
+
+    kept = monitor_rows_until(monitor_before, last).decode().splitlines()
+    assert len(kept) > 2 and sum(int(float(r.split(",")[1])) for r in kept[2:]) <= last
     monitor_after = (run_dir / "monitor.csv").read_text().splitlines()
-    assert monitor_after[:len(monitor_before)] == monitor_before and len(monitor_after) > len(monitor_before)
+    assert monitor_after[:len(kept)] == kept and len(monitor_after) > len(kept)
     times = [float(line.split(",")[2]) for line in monitor_after[2:] if line.count(",") >= 2]
     assert times == sorted(times)
 
