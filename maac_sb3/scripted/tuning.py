@@ -73,9 +73,11 @@ def open_storage(storage, retries: int = 6):
     for attempt in range(retries):
         try:
             return optuna.storages.RDBStorage(text)
-        except (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.OperationalError):
-            # P6: workers creating one new sqlite file at once race on its schema; the loser retries
-            if attempt == retries - 1:
+        except (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.OperationalError, sqlalchemy.exc.ProgrammingError) as err:
+            # P6: workers creating one new database's schema at once race on it (sqlite: a locked or
+            # half-written file; PostgreSQL: "relation ... already exists"); the loser retries
+            schema_race = not isinstance(err, sqlalchemy.exc.ProgrammingError) or "already exists" in str(err)
+            if attempt == retries - 1 or not schema_race:
                 raise
             time.sleep(0.3 * (attempt + 1))
 
