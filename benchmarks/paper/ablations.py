@@ -186,6 +186,22 @@ def grid_csv() -> Path:
     return C.RESULTS / "ablation_grid.csv"
 
 
+def best_marks() -> dict[str, int]:
+    """Each grid run's best checkpoint on validation (transitions), from the committed ablation_grid.csv."""
+    import csv
+
+    best: dict[str, tuple[float, int]] = {}
+    path = grid_csv()
+    if not path.exists():
+        return {}
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            v, mark = float(r["validation"]), int(r["transitions"])
+            if r["name"] not in best or v > best[r["name"]][0]:
+                best[r["name"]] = (v, mark)
+    return {name: mark for name, (_, mark) in best.items()}
+
+
 def grid_checkpoints(run: C.Run) -> dict[int, Path]:
     """The run's checkpoints at every 100k transitions (to within one vector step), by their 100k mark."""
     out = {}

@@ -15,7 +15,6 @@ over its test episodes and says so. Writes benchmarks/results/paper/beyond.{md,c
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,20 +46,6 @@ PRESETS = [
            "mid_episode_starts 0.5)"),
 ]
 BASELINES = {"CPFA (GA-tuned)": "cpfa_semi", "DDSA": "ddsa"}
-
-
-def best_marks() -> dict[str, int]:
-    """Each grid run's best checkpoint on validation (transitions), from the committed ablation_grid.csv."""
-    best: dict[str, tuple[float, int]] = {}
-    path = A.grid_csv()
-    if not path.exists():
-        return {}
-    with open(path, newline="") as f:
-        for r in csv.DictReader(f):
-            v, mark = float(r["validation"]), int(r["transitions"])
-            if r["name"] not in best or v > best[r["name"]][0]:
-                best[r["name"]] = (v, mark)
-    return {name: mark for name, (_, mark) in best.items()}
 
 
 def seed_snapshots(group: str, marks: dict[str, int]) -> list[tuple[str, object]]:
@@ -98,7 +83,7 @@ def summary(per_seed: list[np.ndarray]) -> tuple[float, float, str]:
 
 
 def run(episodes: int = C.EPISODES) -> str:
-    marks = best_marks()
+    marks = A.best_marks()
     rows, table = [], []
     for p in PRESETS:
         seeds = seed_snapshots(p.group, marks)

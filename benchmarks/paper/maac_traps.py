@@ -25,8 +25,6 @@ The evaluator reads the world's state (the controllers never do). Writes benchma
 
 from __future__ import annotations
 
-import csv
-
 import numpy as np
 
 from benchmarks.paper import ablations as A
@@ -100,15 +98,10 @@ def grid_models() -> list[tuple[str, object, dict]]:
     """(label, policy, test world) of each seed-0 grid row's best-on-validation snapshot that is committed."""
     from maac_sb3.maac.snapshot import load_policy_snapshot
 
-    best: dict[str, tuple[float, int]] = {}
-    if A.grid_csv().exists():
-        with open(A.grid_csv(), newline="") as f:
-            for r in csv.DictReader(f):
-                if A.seed_group(r["name"]) == r["name"] and (r["name"] not in best
-                                                             or float(r["validation"]) > best[r["name"]][0]):
-                    best[r["name"]] = (float(r["validation"]), int(r["transitions"]))
     out = []
-    for name, (_, mark) in best.items():
+    for name, mark in A.best_marks().items():
+        if A.seed_group(name) != name:
+            continue
         path = A.snapshots_dir() / f"{name}_{mark}.pt"
         if path.exists():
             snap = load_policy_snapshot(str(path))

@@ -128,7 +128,7 @@ def test_beyond_selects_each_seed_on_validation_and_gives_the_ci_over_seeds(tmp_
             (("n48_spu200_site", 800_000, "40"), ("n48_spu200_site", 900_000, "60"), ("n48_spu200_site", 1_000_000,
              "50"), ("n48_spu200_site_s1", 900_000, "30"), ("n48_spu200_site_s1", 1_000_000, "31"))]
     C.write_csv(A.grid_csv(), rows)
-    assert Bt.best_marks() == {"n48_spu200_site": 900_000, "n48_spu200_site_s1": 1_000_000}
+    assert A.best_marks() == {"n48_spu200_site": 900_000, "n48_spu200_site_s1": 1_000_000}
     m, h, over = Bt.summary([np.array([10.0, 20.0]), np.array([30.0, 50.0])])  # seed means 15 and 40
     assert (m, over) == (27.5, "seeds") and h == pytest.approx(C.mean_ci([15.0, 40.0])[1])
     assert Bt.summary([np.array([1.0, 3.0])])[2] == "episodes"
