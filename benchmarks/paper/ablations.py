@@ -25,10 +25,11 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
 
     for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n48_spu200_mid n48_spu200_recruit n96_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
-    for n in n48 n48_len200_spu200; do python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
+    for n in n48 n48_anneal n48_len200_spu200; do
+        python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --grid-only
 
-Then training seeds 1 and 2 of the rows that lead (``<row>_s1``, ``<row>_s2``: n48_spu200,
+Then training seeds 1 and 2 of the rows that lead (``<row>_s1``, ``<row>_s2``: n48, n48_spu200,
 n48_spu200_site and n48_spu200_anneal so far); the table adds each group's mean over its seeds, with a 95 % CI
 over the seeds.
 """
@@ -106,11 +107,14 @@ ABLATIONS = {
                               "(alpha 0.01 to 0.001), so the policies it is tested by argmax become near-deterministic "
                               "in training too (MAAC option reward_scale_final)", "n_resources:48",
                               params=("steps_per_update:200", "reward_scale_final:1000")),
+    "n48_anneal": grid("48 training resources at the reference's update rate (the grid's lead, n48) with its entropy "
+                       "weight annealed: reward_scale from 100 to 1000 over the run (MAAC option reward_scale_final)",
+                       "n_resources:48", params=("reward_scale_final:1000",)),
     "n48_len200_spu200": grid("48 training resources, 200-step training episodes (the paper code's 48-resource run), "
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }
 # training seeds 1 and 2 of the rows that lead, so a difference counts only beyond the spread between seeds
-for _base in ("n48_spu200", "n48_spu200_site", "n48_spu200_anneal"):
+for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal"):
     for _seed in (1, 2):
         ABLATIONS[f"{_base}_s{_seed}"] = replace(ABLATIONS[_base], note=f"{ABLATIONS[_base].note}; training seed "
                                                  f"{_seed}", seed=_seed)
