@@ -37,7 +37,6 @@ over the seeds.
 from __future__ import annotations
 
 import argparse
-import json
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -120,10 +119,7 @@ for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal"):
                                                  f"{_seed}", seed=_seed)
 
 
-def seed_group(name: str) -> str:
-    """The row a seed row repeats: ``n48_spu200_s2`` -> ``n48_spu200`` (a row without a suffix is seed 0)."""
-    return re.sub(r"_s\d+$", "", name)
-
+seed_group = C.seed_group  # the row a seed row repeats: n48_spu200_s2 -> n48_spu200
 
 def ablation_run(name: str) -> C.Run:
     a = ABLATIONS[name]
@@ -183,7 +179,7 @@ def cell(row: dict, key: str) -> str:
     return _pm(float(row[key]), float(row[f"{key}_ci95"]))
 
 
-GRID_STEP = 100_000
+GRID_STEP = C.CHECKPOINT_STEP
 
 
 def grid_csv() -> Path:
@@ -207,13 +203,8 @@ def best_marks() -> dict[str, int]:
 
 
 def grid_checkpoints(run: C.Run) -> dict[int, Path]:
-    """The run's checkpoints at every 100k transitions (to within one vector step), by their 100k mark."""
-    out = {}
-    for steps, path in C.checkpoints(run):
-        mark = round(steps / GRID_STEP) * GRID_STEP
-        if mark and abs(steps - mark) <= 1000:
-            out[mark] = path
-    return out
+    """The run's checkpoints at every 100k transitions, by their 100k mark."""
+    return C.checkpoint_marks(run)
 
 
 def grid_measure(name: str, mark: int, path: Path, world: dict, episodes: int) -> dict:
@@ -255,16 +246,6 @@ def grid_rows(episodes: int, remeasure: bool = False) -> list[dict]:
     return rows
 
 
-def hyperparameters(model) -> dict:
-    """A MAAC model's training hyperparameters, JSON-able: every constructor argument it keeps (the harness's list of
-    them), with its transition count."""
-    from maac_sb3.harness.experiment import constructor_arguments
-
-    keys = sorted(constructor_arguments("maac") - {"policy", "tensorboard_log", "verbose", "device"})
-    out = {k: getattr(model, k) for k in [*keys, "n_envs", "num_timesteps"] if hasattr(model, k)}
-    return json.loads(json.dumps(out, default=str))
-
-
 def snapshots_dir() -> Path:
     return C.MODELS / "grid"
 
@@ -272,9 +253,6 @@ def snapshots_dir() -> Path:
 def snapshot(name: str, marks: set[int]) -> None:
     """Commit-sized policy snapshots of a grid run's best-on-validation and last checkpoints (the run folders are
     git-ignored and do not always survive): benchmarks/paper/models/grid/<name>_<transitions>.pt."""
-    from maac_sb3 import MAAC
-    from maac_sb3.maac.snapshot import save_policy_snapshot
-
     run = ablation_run(name)
     found = grid_checkpoints(run)
     folder = snapshots_dir()
@@ -286,15 +264,7 @@ def snapshot(name: str, marks: set[int]) -> None:
     for mark in marks:
         path = folder / f"{name}_{mark}.pt"
         if mark in found and not path.exists():
-            model = MAAC.load(found[mark], device="cpu")
-            manifest = found[mark].parent / "manifest.json"
-            # the run's whole record travels with its snapshot: the world it trained in (every field), its
-            # hyperparameters and its manifest (commands, seeds, budgets, wall time, machine)
-            save_policy_snapshot(model, str(path), run=name, transitions=mark, env=ENV,
-                                 env_kwargs=list(run.env_kwargs), params=list(run.params), seed=run.seed,
-                                 test_world=test_world(run), world=getattr(model, "world", None),
-                                 hyperparameters=hyperparameters(model),
-                                 manifest=json.loads(manifest.read_text()) if manifest.exists() else None)
+            C.write_snapshot(run, mark, found[mark], path, test_world(run))
 
 
 SIGNALS = ("foraging/collected", "foraging/agent_collisions", "train/critic_loss", "train/q_mean", "train/policy_loss",

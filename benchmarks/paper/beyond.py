@@ -17,7 +17,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 
 from benchmarks.paper import ablations as A
 from benchmarks.paper import common as C
@@ -62,30 +61,6 @@ def seed_snapshots(group: str, marks: dict[str, int]) -> list[tuple[str, object]
     return out
 
 
-def evaluate_snapshot(path, env_id: str, episodes: int, deterministic: bool):
-    from maac_sb3.common.evaluation import run_episodes
-    from maac_sb3.common.vec_env import ForagingVecEnv
-    from maac_sb3.maac.snapshot import load_policy_snapshot
-    from mpe_foraging.lookup import config_for
-
-    import torch as th
-
-    th.manual_seed(0)  # sampled rows draw their actions from torch's generator: the same draws every run
-    snap = load_policy_snapshot(str(path))
-    world = config_for(env_id, **{**snap.meta.get("test_world", {}), "max_steps": C.MAX_STEPS})
-    env = ForagingVecEnv(episodes, env_id, config=world)
-    return run_episodes(snap, C.SEED + np.arange(episodes), env=env, deterministic=deterministic)
-
-
-def summary(per_seed: list[np.ndarray]) -> tuple[float, float, str]:
-    """Mean and 95 % CI half-width: over the seeds' means with more than one seed, else over the episodes."""
-    if len(per_seed) > 1:
-        m, h = C.mean_ci([x.mean() for x in per_seed])
-        return m, h, "seeds"
-    m, h = C.mean_ci(per_seed[0])
-    return m, h, "episodes"
-
-
 def run(episodes: int = C.EPISODES) -> str:
     marks = A.best_marks()
     rows, table = [], []
@@ -96,9 +71,9 @@ def run(episodes: int = C.EPISODES) -> str:
         for mode, deterministic in MODES:
             cells, semi = [], None
             for layout, env_id in LAYOUTS.items():
-                res = [evaluate_snapshot(path, env_id, episodes, deterministic) for _, path in seeds]
-                m, h, over = summary([r.collected_at[:, -1] for r in res])
-                coll, _, _ = summary([r.agent_collisions for r in res])
+                res = [C.evaluate_snapshot(path, env_id, episodes, deterministic) for _, path in seeds]
+                m, h, over = C.over_seeds([r.collected_at[:, -1] for r in res])
+                coll, _, _ = C.over_seeds([r.agent_collisions for r in res])
                 semi = (m, coll) if layout == "semi-clustered" else semi
                 cells.append((layout, m, h))
                 rows.append(dict(preset=p.label, group=p.group, mode=mode, layout=layout, seeds=len(seeds),

@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import shutil
 import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from maac_sb3.common.seeds import TEST_EPISODES, TEST_SEED, VALIDATION_EPISODES
 
@@ -50,6 +53,9 @@ class Run:
 
 RUN_LIST = [
     Run("maac_semi", "maac", "ForagingSemiClustered-v0", "35,000 episodes x 100 steps (paper)"),
+    # training seeds 1 and 2 of maac_semi, each in its own log folder (the zoo numbers runs per env, not per seed)
+    *(Run(f"maac_semi_s{k}", "maac", "ForagingSemiClustered-v0", f"35,000 episodes x 100 steps (paper), training "
+          f"seed {k}", seed=k, folder=str(RUNS_REL / "seeds" / f"maac_semi_s{k}")) for k in (1, 2)),
     Run("maac_random", "maac", "ForagingRandom-v0", "35,000 episodes x 100 steps (paper)"),
     Run("maac_clustered", "maac", "ForagingClustered-v0", "35,000 episodes x 100 steps (paper)"),
     Run("maac_blocks", "maac", BLOCKS_ID, "30,000 episodes x 100 steps (paper)"),
@@ -61,6 +67,18 @@ RUNS = {r.name: r for r in RUN_LIST}
 
 
 SAMPLED = ":sampled"  # "maac_semi:sampled": the model acting by sampling its policy instead of its argmax
+
+
+def seed_group(name: str) -> str:
+    """The run a seed run repeats with another training seed: ``maac_semi_s2`` -> ``maac_semi`` (a name without
+    the suffix is seed 0's)."""
+    return re.sub(r"_s\d+$", "", name)
+
+
+def seed_runs(group: str) -> list[str]:
+    """The committed runs of ``group`` (itself and its ``_s<k>`` seed runs), seed 0 first."""
+    return sorted((r.name for r in RUN_LIST if seed_group(r.name) == group and available(r.name)),
+                  key=lambda n: RUNS[n].seed)
 
 
 def base_name(name: str) -> str:
@@ -167,16 +185,81 @@ def learning_curve(run: Run, tags: tuple[str, ...] = CURVE_TAGS) -> list[dict]:
     return [rows[k] for k in sorted(rows)]
 
 
+CHECKPOINT_STEP = 100_000  # a MAAC run's checkpoints, validation and policy snapshots come every 100k transitions
+
+
+def checkpoint_marks(run: Run) -> dict[int, Path]:
+    """The run's checkpoints at every 100k transitions (to within one vector step), by their 100k mark."""
+    out = {}
+    for steps, path in checkpoints(run):
+        mark = round(steps / CHECKPOINT_STEP) * CHECKPOINT_STEP
+        if mark and abs(steps - mark) <= 1000:
+            out[mark] = path
+    return out
+
+
+def hyperparameters(model) -> dict:
+    """A MAAC model's training hyperparameters, JSON-able: every constructor argument it keeps (the harness's list of
+    them), with its transition count."""
+    from maac_sb3.harness.experiment import constructor_arguments
+
+    keys = sorted(constructor_arguments("maac") - {"policy", "tensorboard_log", "verbose", "device"})
+    out = {k: getattr(model, k) for k in [*keys, "n_envs", "num_timesteps"] if hasattr(model, k)}
+    return json.loads(json.dumps(out, default=str))
+
+
+def write_snapshot(run: Run, mark: int, checkpoint: Path, path: Path, test_world: dict) -> None:
+    """A commit-sized policy snapshot (the actors alone, maac_sb3/maac/snapshot.py) of one MAAC checkpoint, with the
+    run's whole record: the world it trained in (every field), the world it is tested in, its hyperparameters and
+    its manifest (commands, seeds, budgets, wall time, machine)."""
+    from maac_sb3 import MAAC
+    from maac_sb3.maac.snapshot import save_policy_snapshot
+
+    model = MAAC.load(checkpoint, device="cpu")
+    manifest = checkpoint.parent / "manifest.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_policy_snapshot(model, str(path), run=run.name, transitions=mark, env=run.env,
+                         env_kwargs=list(run.env_kwargs), params=list(run.params), seed=run.seed,
+                         test_world=test_world, world=getattr(model, "world", None),
+                         hyperparameters=hyperparameters(model),
+                         manifest=json.loads(manifest.read_text()) if manifest.exists() else None)
+
+
+def snapshot_path(name: str, mark: int) -> Path:
+    """A paper run's policy snapshot at ``mark`` transitions: benchmarks/paper/models/<name>/<mark>.pt."""
+    return MODELS / base_name(name) / f"{mark}.pt"
+
+
+def validation_rows(folder: Path) -> list[dict]:
+    """A MAAC run's validation scores (its validation.csv, written during training) by 100k mark."""
+    path = folder / "validation.csv"
+    if not path.exists():
+        return []
+    with open(path, newline="") as f:
+        return [{"transitions": round(int(r["timesteps"]) / CHECKPOINT_STEP) * CHECKPOINT_STEP,
+                 "collected": float(r["collected"]), "collected_ci95": float(r["collected_ci95"])}
+                for r in csv.DictReader(f)]
+
+
 def publish(run: Run) -> None:
-    """Copy a finished run's model, manifest, env kwargs and learning curve into benchmarks/paper/models/."""
+    """Copy a finished run's model, manifest, env kwargs and learning curve into benchmarks/paper/models/; for MAAC
+    also its validation scores and a policy snapshot of every 100k checkpoint (models/<name>/<transitions>.pt), so
+    its best-on-validation model and its checkpoint table regenerate from git once the run folder is gone."""
+    from maac_sb3.common.evaluation import test_world_kwargs
     from maac_sb3.harness.runs import trained_env_kwargs
 
     folder = run_dir(run)
     MODELS.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(folder / f"{run.env}.zip", model_path(run.name))
     manifest = json.loads((folder / "manifest.json").read_text()) if (folder / "manifest.json").exists() else {}
-    record = {"run": run.__dict__, "env_kwargs": trained_env_kwargs(str(folder), run.env), "manifest": manifest,
+    env_kwargs = trained_env_kwargs(str(folder), run.env)
+    record = {"run": run.__dict__, "env_kwargs": env_kwargs, "manifest": manifest,
               "learning_curve": learning_curve(run)}
+    if run.algo == "maac":
+        record["validation"] = validation_rows(folder)
+        for mark, checkpoint in checkpoint_marks(run).items():
+            if not snapshot_path(run.name, mark).exists():
+                write_snapshot(run, mark, checkpoint, snapshot_path(run.name, mark), test_world_kwargs(env_kwargs))
     (MODELS / f"{run.name}.json").write_text(json.dumps(record, indent=1))
 
 
@@ -196,6 +279,58 @@ def evaluate(name: str, env_id: str, episodes: int = EPISODES, seed: int = SEED)
     # the training world's kwargs (e.g. max_steps 100) do not carry over: the test world is env_id as shipped
     return evaluate_model(run.algo, str(model_path(name)), None, env_id, episodes, MAX_STEPS, seed,
                           deterministic=not name.endswith(SAMPLED), progress=False)
+
+
+def evaluate_snapshot(path: Path, env_id: str, episodes: int = EPISODES, deterministic: bool = True):
+    """A policy snapshot on ``episodes`` seeded 1000-step episodes of ``env_id``'s test world (what the robots observe
+    kept from training, as the snapshot records it); sampled actions come from a fixed torch seed."""
+    import torch as th
+
+    from maac_sb3.common.evaluation import run_episodes
+    from maac_sb3.common.vec_env import ForagingVecEnv
+    from maac_sb3.maac.snapshot import load_policy_snapshot
+    from mpe_foraging.lookup import config_for
+
+    th.manual_seed(0)  # sampled rows draw their actions from torch's generator: the same draws every run
+    snap = load_policy_snapshot(str(path))
+    world = config_for(env_id, **{**snap.meta.get("test_world", {}), "max_steps": MAX_STEPS})
+    env = ForagingVecEnv(episodes, env_id, config=world)
+    return run_episodes(snap, SEED + np.arange(episodes), env=env, deterministic=deterministic)
+
+
+SELECTIONS = ("best", "last")  # a MAAC run's model: its best checkpoint on the validation worlds, or its last
+
+
+def selected_mark(name: str, which: str) -> int | None:
+    """The transitions of a committed MAAC run's ``which`` model: its best on validation (the committed validation
+    scores; the earliest of equals) or its last snapshot. None without the record."""
+    if which == "best":
+        rows = record(base_name(name)).get("validation") or []
+        return max(rows, key=lambda r: (r["collected"], -r["transitions"]))["transitions"] if rows else None
+    marks = [int(p.stem) for p in (MODELS / base_name(name)).glob("*.pt") if p.stem.isdigit()]
+    return max(marks) if marks else None
+
+
+def evaluate_selected(name: str, which: str, env_id: str, episodes: int = EPISODES, deterministic: bool = True):
+    """A committed MAAC run's best-on-validation or last model (``which``) on the test episodes of ``env_id``, from
+    its policy snapshot; a run committed before snapshots gives its last model from its zip, and no best (None)."""
+    mark = selected_mark(name, which)
+    if mark is not None and snapshot_path(name, mark).exists():
+        return evaluate_snapshot(snapshot_path(name, mark), env_id, episodes, deterministic)
+    if which == "last" and available(name):
+        return evaluate(base_name(name) + ("" if deterministic else SAMPLED), env_id, episodes)
+    return None
+
+
+def over_seeds(per_seed: list) -> tuple[float, float, str]:
+    """Mean and 95 % CI half-width of per-seed samples: over the seeds' means (Student t, so it holds the spread
+    between training seeds and, through each mean, the test episodes') with more than one seed, else over the one
+    seed's episodes. The third value says which."""
+    if len(per_seed) > 1:
+        m, h = mean_ci([float(np.mean(x)) for x in per_seed])
+        return m, h, "seeds"
+    m, h = mean_ci(per_seed[0])
+    return m, h, "episodes"
 
 
 def mean_ci(x) -> tuple[float, float]:

@@ -1,8 +1,13 @@
-"""The headline table (the README's): one row per controller, from the experiments' CSVs in benchmarks/results/paper/.
+"""The headline table (the README's): MAAC over its training seeds beside CPFA and DDSA on the test worlds.
 
     python benchmarks/paper/headline.py      # after the experiments (reproduce.py runs it last)
 
-Writes benchmarks/results/paper/headline.md; tests/test_results_docs.py checks that the README quotes it.
+MAAC's rows are measured here: every committed training seed of maac_semi (maac_semi, maac_semi_s1, ...), each by
+its best checkpoint on the validation worlds and by its last, from the runs' committed policy snapshots
+(benchmarks/paper/models/<run>/<transitions>.pt), acting by argmax and sampled, on the test worlds of the three
+layouts; a cell is the mean over the seeds with a 95 % CI over the seeds' means. CPFA's and DDSA's rows come from the
+experiments' CSVs in benchmarks/results/paper/ (Table II, Fig. 6, Fig. 8). Writes headline.{md,csv};
+tests/test_results_docs.py checks that the README quotes it.
 """
 
 from __future__ import annotations
@@ -11,8 +16,10 @@ import csv
 
 from benchmarks.paper import common as C
 
-CONTROLLERS = ("MAAC", "MAAC sampled", "CPFA", "DDSA")
+CONTROLLERS = ("CPFA", "DDSA")  # from the experiments' CSVs; MAAC's rows are measured here, over its training seeds
+MAAC_GROUP = "maac_semi"  # MAAC trained on semi-clustered, with its seed runs maac_semi_s1, maac_semi_s2
 PAPER = {"MAAC": "133.58 (+9.1 % / -11.3 %)", "CPFA": "73.89 (-21.9 % / -30.7 %)"}
+WHICH = {"best": "best on validation", "last": "last"}
 
 
 def read(name: str) -> list[dict]:
@@ -30,27 +37,76 @@ def cell(rows: list[dict], key: str, digits: int = 1, **match) -> str:
     return "–"
 
 
-def table() -> list[str]:
-    t2, f6, f8 = read("table2"), read("fig6"), read("fig8")
+def maac_rows(episodes: int) -> list[dict]:
+    """MAAC's best-on-validation and last models of every committed training seed, by argmax and sampled, on the
+    three layouts' test worlds: one row per (selection, mode) with the mean ± 95 % CI over the seeds."""
+    seeds = C.seed_runs(MAAC_GROUP)
+    rows = []
+    for mode, deterministic in (("argmax", True), ("sampled", False)):
+        for which in C.SELECTIONS:
+            res = {layout: [C.evaluate_selected(n, which, env, episodes, deterministic) for n in seeds]
+                   for layout, env in C.LAYOUT_IDS.items()}
+            got = [n for n, r in zip(seeds, res["semi-clustered"]) if r is not None]
+            row = dict(mode=mode, selection=which, runs=" ".join(got), seeds=len(got),
+                       marks=" ".join(str(C.selected_mark(n, which)) for n in got))
+            if got:
+                for layout in C.LAYOUT_IDS:
+                    m, h, over = C.over_seeds([r.collected_at[:, -1] for r in res[layout] if r is not None])
+                    row[f"{layout}_mean"], row[f"{layout}_ci95"], row["ci_over"] = round(m, 2), round(h, 2), over
+                row["agent_collisions_mean"] = round(C.over_seeds(
+                    [r.agent_collisions for r in res["semi-clustered"] if r is not None])[0], 2)
+            rows.append(row)
+    return rows
+
+
+def maac_line(row: dict, blocks: str) -> str:
+    label = f"MAAC{' sampled' if row['mode'] == 'sampled' else ''}, {WHICH[row['selection']]}"
+    if not row["seeds"]:
+        why = "no validation record" if row["selection"] == "best" else "not trained"
+        return f"| {label} | {why} | {PAPER['MAAC'] if row['mode'] == 'argmax' else '–'} | – | {blocks} |"
+    semi = row["semi-clustered_mean"]
+    change = [100 * (row[f"{d}_mean"] - semi) / semi for d in ("random", "clustered")]
+    seeds = f"{row['seeds']} training seed{'s' if row['seeds'] > 1 else ''}"
+    return (f"| {label} ({seeds}) | {semi:.1f} ± {row['semi-clustered_ci95']:.1f} ({change[0]:+.1f} % / "
+            f"{change[1]:+.1f} %) | {PAPER['MAAC'] if row['mode'] == 'argmax' else '–'} | "
+            f"{row['agent_collisions_mean']:.1f} | {blocks} |")
+
+
+def table(episodes: int) -> tuple[list[str], list[dict]]:
+    t2, f8 = read("table2"), read("fig8")
     lines = ["| controller | collected by step 1000, semi-clustered (random / clustered change) | paper | agent "
              "collisions, semi-clustered | block collisions, blocks world |", "|---|---:|---:|---:|---:|"]
+    maac = maac_rows(episodes)
+    for row in maac:
+        label = "MAAC sampled" if row["mode"] == "sampled" else "MAAC"
+        lines.append(maac_line(row, cell(f8, "block_collisions_mean", controller=label)))
+    f6 = read("fig6")
     for k in CONTROLLERS:
         semi = cell(t2, "collected_mean", controller=k, distribution="semi-clustered")
         if semi == "–":
             transfer = "not trained"
         else:
             ch = [cell(t2, "change_from_semi_pct", controller=k, distribution=d) for d in ("random", "clustered")]
-            transfer = f"{semi} ({float(ch[0]):+.1f} % / {float(ch[1]):+.1f} %)"
+            ci = cell(t2, "collected_ci95", controller=k, distribution="semi-clustered")
+            transfer = f"{semi} ± {ci} ({float(ch[0]):+.1f} % / {float(ch[1]):+.1f} %)"
         coll = cell(f6, "agent_collisions_mean", controller=k, distribution="semi-clustered")
         blocks = cell(f8, "block_collisions_mean", controller=k)
         lines.append(f"| {k} | {transfer} | {PAPER.get(k, '–')} | {coll} | {blocks} |")
-    return lines
+    return lines, maac
 
 
 def run(episodes: int = C.EPISODES) -> str:
-    lines = [C.seeds_line(episodes), "", *table(), "",
-             "MAAC acts by argmax (as the reference evaluates); MAAC sampled samples its policy. MAAC's collisions are "
-             "those of the model trained in that world (Fig. 6, Fig. 8). docs/results.md has every experiment."]
+    lines, maac = table(episodes)
+    C.write_csv(C.RESULTS / "headline.csv", maac)
+    runs = sorted({n for r in maac for n in r["runs"].split()}, key=lambda n: C.RUNS[n].seed)
+    lines = [C.seeds_line(episodes), "", *lines, "",
+             "MAAC is trained on semi-clustered; each of its training seeds contributes its model selected on the "
+             "validation worlds (best on validation) or its last, acting by argmax (as the reference evaluates) or "
+             "sampling its policy. A MAAC cell is the mean over its training seeds with a 95 % CI over the seeds' "
+             "means; with one seed, over its test episodes. MAAC runs: " + (", ".join(f"`{n}`" for n in runs) or
+                                                                          "none committed") + ". Its block "
+             "collisions are maac_blocks' (Fig. 8). CPFA and DDSA come from Table II and Fig. 6. docs/results.md "
+             "has every experiment."]
     return C.write_md(C.RESULTS / "headline.md", "Headline: the paper's experiments on our world", lines)
 
 

@@ -4,11 +4,13 @@
     python benchmarks/paper/reproduce.py --retrain          # first train (or resume) every run, then evaluate
     python benchmarks/paper/reproduce.py --retrain maac_semi cpfa_semi   # only these runs
 
-Runs: maac_semi, maac_random, maac_clustered, maac_blocks (MAAC at the paper's scale, hours each on 2 cores; killed
-runs, and runs stopped with Ctrl-C before their budget, resume from their last checkpoint), cpfa_semi, cpfa_blocks
-(the full GA, minutes), ddsa. Training goes through ``python -m maac_sb3.train`` into runs/paper/ and the results
-are copied to benchmarks/paper/models/ with their manifests. Evaluation: 20 seeded 1000-step episodes per cell
-(world seeds 1000..1019).
+Runs: maac_semi (with training seeds 1 and 2: maac_semi_s1, maac_semi_s2), maac_random, maac_clustered, maac_blocks
+(MAAC at the paper's scale, hours each on 2 cores; killed runs, and runs stopped with Ctrl-C before their budget,
+resume from their last checkpoint), cpfa_semi, cpfa_blocks (the full GA, minutes), ddsa. Training goes through
+``python -m maac_sb3.train`` into runs/paper/ and the results are copied to benchmarks/paper/models/ with their
+manifests; a MAAC run also commits its validation scores and a policy snapshot of every 100k checkpoint
+(models/<run>/<transitions>.pt), from which the headline takes each seed's best-on-validation and last model.
+Evaluation: 20 seeded 1000-step episodes per cell (world seeds 1000..1019).
 """
 
 from __future__ import annotations

@@ -121,7 +121,6 @@ def test_beyond_selects_each_seed_on_validation_and_gives_the_ci_over_seeds(tmp_
     import numpy as np
 
     from benchmarks.paper import ablations as A
-    from benchmarks.paper import beyond as Bt
 
     monkeypatch.setattr(C, "RESULTS", tmp_path)
     rows = [{"name": n, "transitions": str(m), "validation": v} for n, m, v in
@@ -129,9 +128,9 @@ def test_beyond_selects_each_seed_on_validation_and_gives_the_ci_over_seeds(tmp_
              "50"), ("n48_spu200_site_s1", 900_000, "30"), ("n48_spu200_site_s1", 1_000_000, "31"))]
     C.write_csv(A.grid_csv(), rows)
     assert A.best_marks() == {"n48_spu200_site": 900_000, "n48_spu200_site_s1": 1_000_000}
-    m, h, over = Bt.summary([np.array([10.0, 20.0]), np.array([30.0, 50.0])])  # seed means 15 and 40
+    m, h, over = C.over_seeds([np.array([10.0, 20.0]), np.array([30.0, 50.0])])  # seed means 15 and 40
     assert (m, over) == (27.5, "seeds") and h == pytest.approx(C.mean_ci([15.0, 40.0])[1])
-    assert Bt.summary([np.array([1.0, 3.0])])[2] == "episodes"
+    assert C.over_seeds([np.array([1.0, 3.0])])[2] == "episodes"
 
 
 def test_trap_metrics_and_the_reactive_reference():
@@ -155,3 +154,57 @@ def test_trap_metrics_and_the_reactive_reference():
     obs[0, 2, L.resources][:3] = [0.4, 0.2, 1.0]  # one east: +x
     actions, _ = T.Reactive().predict(obs)
     assert actions.tolist() == [[2, 4, 1]]
+
+
+def test_paper_runs_have_seed_runs_in_their_own_folders():
+    seeds = [r for r in C.RUN_LIST if C.seed_group(r.name) == "maac_semi"]
+    assert [(r.name, r.seed) for r in seeds] == [("maac_semi", 0), ("maac_semi_s1", 1), ("maac_semi_s2", 2)]
+    assert len({C.run_dir(r) for r in seeds}) == 3  # the zoo numbers runs per env: each seed needs its own -f
+    assert all(r.env == "ForagingSemiClustered-v0" and r.budget is None for r in seeds)  # the preset's budget
+
+
+def test_publish_snapshots_every_checkpoint_and_keeps_the_validation_scores(tmp_path, monkeypatch):
+    from tests.maac.helpers import small_model
+
+    monkeypatch.setattr(C, "MODELS", tmp_path / "models")
+    run = C.Run("maac_semi_s1", "maac", "ForagingSemiClustered-v0", "test", seed=1, folder=str(tmp_path / "runs"))
+    folder = C.run_dir(run)
+    folder.mkdir(parents=True)
+    model = small_model()
+    for steps in (99_996, 199_992):
+        model.save(folder / f"rl_model_{steps}_steps.zip")
+    model.save(folder / f"{run.env}.zip")
+    (folder / "validation.csv").write_text("timesteps,collected,collected_ci95,best,seconds\n"
+                                           "99996,12.0,1.0,12.0,1\n199992,9.5,1.2,12.0,1\n")
+    C.publish(run)
+    assert sorted(p.name for p in (tmp_path / "models" / "maac_semi_s1").iterdir()) == ["100000.pt", "200000.pt"]
+    assert C.record("maac_semi_s1")["validation"][0] == {"transitions": 100_000, "collected": 12.0,
+                                                         "collected_ci95": 1.0}
+    assert C.selected_mark("maac_semi_s1", "best") == 100_000  # selected on validation, not the last
+    assert C.selected_mark("maac_semi_s1", "last") == 200_000
+    from maac_sb3.maac.snapshot import load_policy_snapshot
+
+    meta = load_policy_snapshot(str(C.snapshot_path("maac_semi_s1", 100_000))).meta
+    assert meta["run"] == "maac_semi_s1" and meta["seed"] == 1 and meta["transitions"] == 100_000
+
+
+def test_a_run_without_validation_has_no_best_and_its_zip_is_its_last(tmp_path, monkeypatch):
+    monkeypatch.setattr(C, "MODELS", tmp_path)
+    (tmp_path / "maac_semi.json").write_text("{}")
+    assert C.selected_mark("maac_semi", "best") is None and C.selected_mark("maac_semi", "last") is None
+    assert C.evaluate_selected("maac_semi", "best", "ForagingSemiClustered-v0", 1) is None
+    assert C.seed_runs("maac_semi") == []  # no model committed
+
+
+def test_best_on_validation_is_evaluated_from_its_committed_snapshot(tmp_path, monkeypatch):
+    import shutil
+
+    monkeypatch.setattr(C, "MODELS", tmp_path)
+    (tmp_path / "maac_semi").mkdir()
+    shutil.copyfile(C.ROOT / "benchmarks" / "paper" / "models" / "grid" / "n48_900000.pt",
+                    tmp_path / "maac_semi" / "900000.pt")
+    (tmp_path / "maac_semi.json").write_text(json.dumps({"validation": [
+        {"transitions": 900_000, "collected": 100.8, "collected_ci95": 12.8}]}))
+    res = C.evaluate_selected("maac_semi", "best", "ForagingSemiClustered-v0", 1)
+    again = C.evaluate_snapshot(tmp_path / "maac_semi" / "900000.pt", "ForagingSemiClustered-v0", 1)
+    assert res.collected_at.shape[0] == 1 and res.collected_at[0, -1] == again.collected_at[0, -1]
