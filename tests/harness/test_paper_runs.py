@@ -208,3 +208,23 @@ def test_best_on_validation_is_evaluated_from_its_committed_snapshot(tmp_path, m
     res = C.evaluate_selected("maac_semi", "best", "ForagingSemiClustered-v0", 1)
     again = C.evaluate_snapshot(tmp_path / "maac_semi" / "900000.pt", "ForagingSemiClustered-v0", 1)
     assert res.collected_at.shape[0] == 1 and res.collected_at[0, -1] == again.collected_at[0, -1]
+
+
+def test_checkpoint_table_regenerates_from_the_committed_snapshots(tmp_path, monkeypatch):
+    """Once the run folder is gone, maac_checkpoints.py reads the run's committed snapshots and validation scores."""
+    import shutil
+
+    from benchmarks.paper import maac_checkpoints as K
+
+    monkeypatch.setattr(C, "MODELS", tmp_path / "models")
+    monkeypatch.setattr(C, "RESULTS", tmp_path / "results")
+    (tmp_path / "models" / "maac_semi_s2").mkdir(parents=True)
+    shutil.copyfile(C.ROOT / "benchmarks" / "paper" / "models" / "grid" / "n48_900000.pt",
+                    tmp_path / "models" / "maac_semi_s2" / "900000.pt")
+    shutil.copyfile(C.ROOT / "benchmarks" / "paper" / "models" / "ddsa.zip", tmp_path / "models" / "ddsa.zip")
+    (tmp_path / "models" / "maac_semi_s2.json").write_text(json.dumps({"validation": [
+        {"transitions": 900_000, "collected": 100.8, "collected_ci95": 12.8}]}))
+    monkeypatch.setattr(sys, "argv", ["maac_checkpoints.py", "--run", "maac_semi_s2", "--episodes", "1"])
+    K.main()
+    md = (tmp_path / "results" / "maac_semi_s2_checkpoints.md").read_text()
+    assert "| 900,000 | 100.8 |" in md
