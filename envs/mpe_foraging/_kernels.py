@@ -1,11 +1,14 @@
 """numba kernels of the batched world: one step of B worlds, and the observation alone (after a reset).
 
 Everything is float32. The loops run over worlds (prange over chunks of worlds in the parallel build, plain
-range in the serial build: the same Python source compiled twice). The rules are those documented in
+range in the serial build: the same Python source compiled twice, under two names so that numba caches each
+build apart). The rules are those documented in
 core.py; tests/mpe_foraging/reference.py re-implements them in plain numpy and pins these kernels.
 """
 
 from __future__ import annotations
+
+from types import FunctionType
 
 import numpy as np
 from llvmlite import ir
@@ -652,7 +655,19 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
 
 
 _OPTS = dict(fastmath=True, cache=True, nogil=True)
-observe_parallel = njit(parallel=True, **_OPTS)(_observe_batch)
-observe_serial = njit(**_OPTS)(_observe_batch)
-step_parallel = njit(parallel=True, **_OPTS)(_step_batch)
-step_serial = njit(**_OPTS)(_step_batch)
+
+
+def _build(fn, name: str, parallel: bool):
+    """One numba build of ``fn`` under its own name. numba's on-disk cache keys a function by its qualified name
+    and first line, not by the ``parallel`` flag: two builds of one function shared one cache entry, and whichever
+    compiled first was loaded for both (the parallel step ran the serial code, on one core). A copy of the function
+    under another name gets a cache entry of its own."""
+    twin = FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__, fn.__closure__)
+    twin.__qualname__, twin.__doc__ = name, fn.__doc__
+    return njit(parallel=parallel, **_OPTS)(twin)
+
+
+observe_parallel = _build(_observe_batch, "_observe_batch_parallel", True)
+observe_serial = _build(_observe_batch, "_observe_batch_serial", False)
+step_parallel = _build(_step_batch, "_step_batch_parallel", True)
+step_serial = _build(_step_batch, "_step_batch_serial", False)

@@ -36,7 +36,9 @@ from .observation import ObservationLayout
 
 N_ACTIONS = 5  # no-op, +x, -x, +y, -y
 COUNTERS = ("step", "collected", "pickups", "agent_collisions", "block_collisions", "taken_at_start")
-PARALLEL_MIN_WORLDS = 64  # below this the serial kernel is faster (dispatch and barrier costs)
+# the parallel kernel splits the worlds into chunks of K.CHUNK (16): with fewer than two chunks it has nothing to
+# share out and pays its dispatch, so below 32 worlds the serial kernel is faster (2x faster above, on 2 cores)
+PARALLEL_MIN_WORLDS = 2 * K.CHUNK
 
 
 class ActionError(ValueError):
