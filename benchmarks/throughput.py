@@ -107,10 +107,23 @@ def bench_gym(args):
     return timed(step, 1, args.repeats, args.seconds)
 
 
-def bench_mpe2(batch, args):
-    from mpe2 import simple_spread_v3
+def mpe2_spread():
+    """mpe2's simple_spread module, whichever version the installed mpe2 has (1.1 ships v3, 1.2 v4)."""
+    import importlib
 
-    envs = [simple_spread_v3.parallel_env(N=6, max_cycles=25, continuous_actions=False) for _ in range(batch)]
+    import mpe2
+
+    for name in ("simple_spread_v4", "simple_spread_v3"):
+        try:
+            return importlib.import_module(f"mpe2.{name}")
+        except ImportError:
+            continue
+    raise ImportError(f"mpe2 {mpe2.__version__} has no simple_spread", name="mpe2")
+
+
+def bench_mpe2(batch, args):
+    spread = mpe2_spread()
+    envs = [spread.parallel_env(N=6, max_cycles=25, continuous_actions=False) for _ in range(batch)]
     for i, e in enumerate(envs):
         e.reset(seed=i)
     rng = np.random.default_rng(0)
@@ -183,8 +196,12 @@ def main() -> None:
     for b in (64, 1024):
         record("ForagingVecEnv (SB3)", "foraging semi-clustered", 2, b, lambda: bench_vecenv(b, 2, args))
     record("gym.make single env", "foraging semi-clustered", 1, 1, lambda: bench_gym(args))
+    try:
+        spread = mpe2_spread().__name__.rsplit(".", 1)[-1]
+    except ImportError:
+        spread = "simple_spread"
     for b in (1, 64):
-        record("mpe2 parallel_env", "simple_spread N=6", 1, b, lambda: bench_mpe2(b, args))
+        record("mpe2 parallel_env", f"{spread} N=6", 1, b, lambda: bench_mpe2(b, args))
     for threads in (1, 2):
         for b in batches:
             record("VMAS (CPU)", "simple_spread 6 agents", threads, b, lambda: bench_vmas(b, threads, args))
@@ -226,9 +243,14 @@ def main() -> None:
         lines.append(f"| {key[0]} | {key[1]} | {key[2]} | " + " | ".join(cells) + " |")
     best = max(find("mpe_foraging core", t, 1024) for t in (1, 2))
     vmas_best = max(find("VMAS (CPU)", t, b) for t in (1, 2) for b in batches)
+    scaling = find("mpe_foraging core", 2, 1024) / find("mpe_foraging core", 1, 1024)
     lines += [
         "",
-        f"* Batched core at B = 1024: **{best:,.0f}** env-steps/s (target: 300,000 with everything included).",
+        f"* Batched core at B = 1024: **{best:,.0f}** env-steps/s (targets: 700,000 with everything included, goal "
+        "1M).",
+        f"* Two threads against one at B = 1024: **{scaling:.2f}x**"
+        " (target: 1.6x). From 32 worlds the core runs its parallel build (chunks of 16 worlds on numba's threads); "
+        "'1 thread' is that build on one thread.",
         f"* Single gymnasium env: **{find('gym.make single env', 1, 1):,.0f}** steps/s (target: 5,000).",
         f"* Best VMAS cell (lighter simple_spread): {vmas_best:,.0f}; ratio core(B=1024) / best VMAS = "
         f"{best / vmas_best:.1f}x." if vmas_best == vmas_best else "* VMAS not installed.",
