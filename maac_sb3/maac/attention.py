@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 import torch as th
-from numba import njit
+from numba import njit, prange
 
 
 _OPTS = dict(fastmath=True, cache=True, nogil=True)
@@ -146,9 +146,36 @@ def _backward_batch(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragm
         _backward_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b)
 
 
-# one thread: a parallel build over chunks of rows measured no faster on 2 cores (torch's OpenMP threads hold them)
+ROWS = 64  # batch rows per task of the parallel kernels
+
+
+def _forward_chunks(q, k, v, heads, scale, x, weights, raw):  # pragma: no cover - compiled
+    """``_forward_batch`` over chunks of ROWS rows on numba's threads (rows are independent)."""
+    n_chunks = (q.shape[1] + ROWS - 1) // ROWS
+    part = np.zeros(n_chunks)
+    for c in prange(n_chunks):
+        sq = 0.0
+        for b in range(c * ROWS, min(q.shape[1], (c + 1) * ROWS)):
+            sq += _forward_row(q, k, v, heads, scale, x, weights, raw, b)
+        part[c] = sq
+    return part.sum()
+
+
+def _backward_chunks(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragma: no cover - compiled
+    """``_backward_batch`` over chunks of ROWS rows on numba's threads: a row writes only its own gradients."""
+    n_chunks = (q.shape[1] + ROWS - 1) // ROWS
+    for c in prange(n_chunks):
+        g = np.empty((weights.shape[1], q.shape[0]), dtype=q.dtype)
+        for b in range(c * ROWS, min(q.shape[1], (c + 1) * ROWS)):
+            _backward_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b)
+
+
 _forward_kernel = njit(**_OPTS)(_forward_batch)
 _backward_kernel = njit(**_OPTS)(_backward_batch)
+# batches of two chunks or more run on numba's threads, between torch's operators (each build is its own function:
+# numba caches a function by its name, not by ``parallel``)
+_forward_parallel = njit(parallel=True, **_OPTS)(_forward_chunks)
+_backward_parallel = njit(parallel=True, **_OPTS)(_backward_chunks)
 
 
 def _np(t: th.Tensor) -> np.ndarray:
@@ -164,7 +191,8 @@ class _FusedAttention(th.autograd.Function):
         x = th.empty_like(q)
         weights = q.new_empty(b, heads, n, n)
         raw = q.new_empty(b, heads, n, n)
-        sq = _forward_kernel(q.numpy(), k.numpy(), v.numpy(), heads, scale, x.numpy(), weights.numpy(), raw.numpy())
+        kernel = _forward_parallel if b >= 2 * ROWS else _forward_kernel
+        sq = kernel(q.numpy(), k.numpy(), v.numpy(), heads, scale, x.numpy(), weights.numpy(), raw.numpy())
         ctx.save_for_backward(q, k, v, weights, raw)
         ctx.scale, ctx.count = scale, b * (n - 1)
         ctx.mark_non_differentiable(weights)
@@ -177,8 +205,9 @@ class _FusedAttention(th.autograd.Function):
             dx = th.zeros_like(q)
         reg = 0.0 if dlogit_sq is None else float(dlogit_sq) / ctx.count
         dq, dk, dv = th.zeros_like(q), th.zeros_like(k), th.zeros_like(v)
-        _backward_kernel(q.numpy(), k.numpy(), v.numpy(), weights.numpy(), raw.numpy(), _np(dx), ctx.scale, reg,
-                         dq.numpy(), dk.numpy(), dv.numpy())
+        kernel = _backward_parallel if q.shape[1] >= 2 * ROWS else _backward_kernel
+        kernel(q.numpy(), k.numpy(), v.numpy(), weights.numpy(), raw.numpy(), _np(dx), ctx.scale, reg, dq.numpy(),
+               dk.numpy(), dv.numpy())
         return dq, dk, dv, None
 
 

@@ -19,7 +19,7 @@ def _inputs(n, b, heads, d, dtype, seed):
 
 
 @pytest.mark.parametrize("dtype", [th.float64, th.float32])
-@pytest.mark.parametrize("n, b, heads, d", [(6, 64, 4, 32), (2, 7, 1, 3), (4, 33, 2, 5)])
+@pytest.mark.parametrize("n, b, heads, d", [(6, 64, 4, 32), (2, 7, 1, 3), (4, 33, 2, 5), (6, 300, 4, 32)])
 def test_maac_fused_attention_matches_torch(dtype, n, b, heads, d):
     q, k, v, grad_x = _inputs(n, b, heads, d, dtype, seed=n + b)
     mask = th.eye(n, dtype=th.bool).view(n, 1, 1, n)
@@ -44,3 +44,22 @@ def test_maac_attention_dispatch():
     assert A.fused_available(q, q) and A.fused_available(q.double(), q.double())
     assert not A.fused_available(q, q.double())  # one dtype
     assert not A.fused_available(q.bfloat16(), q.bfloat16())  # bf16 autocast takes the torch operators
+
+
+def test_maac_parallel_attention_kernels_equal_the_serial_ones():
+    """Batches of two chunks of rows or more take the parallel kernels: the same rows, on numba's threads."""
+    import numpy as np
+
+    q, k, v, grad_x = (t.detach().numpy() for t in _inputs(6, 3 * A.ROWS + 5, 4, 32, th.float32, seed=3))
+    outs = []
+    for fwd, bwd in ((A._forward_kernel, A._backward_kernel), (A._forward_parallel, A._backward_parallel)):
+        x, w, raw = np.empty_like(q), np.empty((q.shape[1], 4, 6, 6), np.float32), np.empty((q.shape[1], 4, 6, 6),
+                                                                                            np.float32)
+        sq = fwd(q, k, v, 4, 1 / np.sqrt(32), x, w, raw)
+        grads = [np.zeros_like(q) for _ in range(3)]
+        bwd(q, k, v, w, raw, grad_x, 1 / np.sqrt(32), 0.01, *grads)
+        outs.append((x, w, raw, sq, grads))
+    (x0, w0, r0, s0, g0), (x1, w1, r1, s1, g1) = outs
+    for a, b in ((x0, x1), (w0, w1), (r0, r1), *zip(g0, g1)):
+        np.testing.assert_array_equal(a, b)  # row by row the same code
+    assert s1 == pytest.approx(s0, rel=1e-12)  # the logits' squares summed per chunk, then over chunks
