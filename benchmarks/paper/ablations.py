@@ -25,7 +25,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
 
     for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n48_spu200_mid n48_spu200_recruit n96_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
-    for n in n48 n48_anneal n48_len200_spu200; do
+    for n in n48 n48_anneal n48_site n48_spu50 n48_len200_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --grid-only
 
@@ -109,6 +109,13 @@ ABLATIONS = {
     "n48_anneal": grid("48 training resources at the reference's update rate (the grid's lead, n48) with its entropy "
                        "weight annealed: reward_scale from 100 to 1000 over the run (MAAC option reward_scale_final)",
                        "n_resources:48", params=("reward_scale_final:1000",)),
+    "n48_site": grid("the grid's lead (n48: 48 resources, 4 rounds per 100 transitions) plus site memory (world "
+                     "option site_memory; tested with it too): issue 16's options are judged against the lead",
+                     "n_resources:48", "site_memory:True", params=()),
+    "n48_spu50": replace(grid("48 training resources, 8 update rounds per 100 transitions, 500k transitions: the "
+                              "same 40,000 rounds (and wall time) as n48's 1M, on half the experience: does "
+                              "learning follow rounds?", "n_resources:48", params=("steps_per_update:50",)),
+                         budget=500_000),
     "n48_len200_spu200": grid("48 training resources, 200-step training episodes (the paper code's 48-resource run), "
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }
@@ -325,7 +332,8 @@ def grid_report(episodes: int, remeasure: bool = False) -> str:
     for r in rows:
         by_run.setdefault(r["name"], []).append(r)
     marks = sorted({int(r["transitions"]) for r in rows})
-    lines = [f"MAAC on {ENV}, trained in the world each row names for {GRID_BUDGET:,} transitions (training seed "
+    lines = [f"MAAC on {ENV}, trained in the world each row names for {GRID_BUDGET:,} transitions unless it says "
+             "otherwise (training seed "
              "0 unless named), and tested in the paper's world (256 resources, 1000-step episodes). "
              f"Selection uses the {len(VALIDATION_SEEDS)} validation worlds (seeds {VALIDATION_SEEDS[0]}.."
              f"{VALIDATION_SEEDS[-1]}); the reported numbers are on the test worlds: " + C.seeds_line(episodes), "",
