@@ -25,7 +25,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
 
     for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n48_spu200_mid n48_spu200_recruit n96_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
-    for n in n48 n48_anneal n48_site n48_spu50 n48_len200_spu200; do
+    for n in n48 n48_anneal n48_site n48_mid n48_spu50 n48_len200_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --grid-only
 
@@ -112,6 +112,9 @@ ABLATIONS = {
     "n48_site": grid("the grid's lead (n48: 48 resources, 4 rounds per 100 transitions) plus site memory (world "
                      "option site_memory; tested with it too): issue 16's options are judged against the lead",
                      "n_resources:48", "site_memory:True", params=()),
+    "n48_mid": grid("the grid's lead (n48) plus mid-episode starts in training (world option mid_episode_starts 0.5: "
+                    "half the training episodes start depleted near the nest, the robots scattered)", "n_resources:48",
+                    "mid_episode_starts:0.5", params=()),
     "n48_spu50": replace(grid("48 training resources, 8 update rounds per 100 transitions, 500k transitions: the "
                               "same 40,000 rounds (and wall time) as n48's 1M, on half the experience: does "
                               "learning follow rounds?", "n_resources:48", params=("steps_per_update:50",)),

@@ -39,6 +39,9 @@ PRESETS = [
            "transitions (the grid's lead)"),
     Preset("+ annealed entropy, reference rate", "n48_anneal", "n48 with alpha annealed from 0.01 to 0.001 over the "
            "run (MAAC option reward_scale_final 1000)"),
+    Preset("+ site memory, reference rate", "n48_site", "n48 plus site memory (world option site_memory)"),
+    Preset("+ mid-episode starts, reference rate", "n48_mid", "n48 plus mid-episode starts in training (world option "
+           "mid_episode_starts 0.5)"),
     Preset("+ site memory", "n48_spu200_site", "the centre plus site memory (world option site_memory)"),
     Preset("+ team map", "n48_spu200_team", "the centre plus the team map (world option team_map)"),
     Preset("+ annealed entropy", "n48_spu200_anneal", "the centre with alpha annealed from 0.01 to 0.001 over the "
