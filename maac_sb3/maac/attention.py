@@ -91,7 +91,8 @@ def _forward_batch(q, k, v, heads, scale, x, weights, raw):  # pragma: no cover 
 
 @njit(inline="always", **_OPTS)
 def _backward_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b):  # pragma: no cover - compiled
-    """Row b of the backward pass, accumulated into dq, dk, dv; ``g`` is (h, N) scratch."""
+    """Row b of the backward pass into dq, dk, dv (its slices zeroed first, then accumulated); ``g`` is (h, N)
+    scratch."""
     n, _, hidden = q.shape
     heads = weights.shape[1]
     d = hidden // heads
@@ -99,6 +100,11 @@ def _backward_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b):  # p
     two_reg = q.dtype.type(2.0 * reg)
     wb = weights[b]
     rb = raw[b]
+    for i in range(n):  # the row's gradients start at zero here, while they are in cache (no zero-filled inputs)
+        for c in range(hidden):
+            dq[i, b, c] = zero
+            dk[i, b, c] = zero
+            dv[i, b, c] = zero
     for i in range(n):
         dxi = dx[i, b]
         for j in range(n):  # d loss / d weight_ij = dx_i . v_j, and the values' gradient
@@ -139,7 +145,7 @@ def _backward_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b):  # p
 
 
 def _backward_batch(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragma: no cover - compiled
-    """Gradients of the forward pass into dq, dk, dv (N, B, H), which must start at zero. ``reg`` is the
+    """Gradients of the forward pass into dq, dk, dv (N, B, H) (overwritten: each row zeroes its own). ``reg`` is the
     gradient of the loss with respect to each raw logit's square (the attention regulariser's weight)."""
     g = np.empty((weights.shape[1], q.shape[0]), dtype=q.dtype)
     for b in range(q.shape[1]):
@@ -204,7 +210,7 @@ class _FusedAttention(th.autograd.Function):
         if dx is None:
             dx = th.zeros_like(q)
         reg = 0.0 if dlogit_sq is None else float(dlogit_sq) / ctx.count
-        dq, dk, dv = th.zeros_like(q), th.zeros_like(k), th.zeros_like(v)
+        dq, dk, dv = th.empty_like(q), th.empty_like(k), th.empty_like(v)  # the kernels zero each row first
         kernel = _backward_parallel if q.shape[1] >= 2 * ROWS else _backward_kernel
         kernel(q.numpy(), k.numpy(), v.numpy(), weights.numpy(), raw.numpy(), _np(dx), ctx.scale, reg, dq.numpy(),
                dk.numpy(), dv.numpy())

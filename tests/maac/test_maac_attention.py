@@ -56,7 +56,7 @@ def test_maac_parallel_attention_kernels_equal_the_serial_ones():
         x, w, raw = np.empty_like(q), np.empty((q.shape[1], 4, 6, 6), np.float32), np.empty((q.shape[1], 4, 6, 6),
                                                                                             np.float32)
         sq = fwd(q, k, v, 4, 1 / np.sqrt(32), x, w, raw)
-        grads = [np.zeros_like(q) for _ in range(3)]
+        grads = [np.full_like(q, np.nan) for _ in range(3)]  # the kernels overwrite every row
         bwd(q, k, v, w, raw, grad_x, 1 / np.sqrt(32), 0.01, *grads)
         outs.append((x, w, raw, sq, grads))
     (x0, w0, r0, s0, g0), (x1, w1, r1, s1, g1) = outs
