@@ -278,7 +278,8 @@ def snapshot(name: str, marks: set[int]) -> None:
 
 
 SIGNALS = ("foraging/collected", "foraging/agent_collisions", "train/critic_loss", "train/q_mean", "train/policy_loss",
-           "train/entropy", "train/attention_entropy", "train/critic_grad_norm", "train/policy_grad_norm")
+           "train/entropy", "train/attention_entropy", "train/critic_grad_norm", "train/policy_grad_norm",
+           "train/reward_norm_mean", "train/reward_norm_std")
 SIGNAL_BIN = 10_000  # transitions per row of a run's exported training signals
 
 

@@ -264,6 +264,10 @@ class MAAC(OffPolicyAlgorithm):
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         for key, values in stats.items():
             self.logger.record(f"train/{key}", float(np.mean(values)))
+        if self.normalize_rewards:  # what the rewards are standardised by: it moves as the buffer's contents do
+            mean, std = self.replay_buffer.reward_statistics()
+            self.logger.record("train/reward_norm_mean", float(np.mean(mean)))
+            self.logger.record("train/reward_norm_std", float(np.mean(std)))
 
     def agent_rewards(self, data) -> th.Tensor:
         """The sampled per-agent rewards (N, B), standardised by the buffer's statistics if asked (reference

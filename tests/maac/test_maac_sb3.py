@@ -80,8 +80,13 @@ def test_maac_tensorboard_tags(tmp_path):
     acc = EventAccumulator(run)
     acc.Reload()
     tags = set(acc.Tags()["scalars"])
-    for tag in ("train/critic_loss", "train/policy_loss", "train/entropy", "train/attention_entropy"):
+    for tag in ("train/critic_loss", "train/policy_loss", "train/entropy", "train/attention_entropy",
+                "train/reward_norm_mean", "train/reward_norm_std"):
         assert tag in tags, (tag, sorted(tags))
+    model.train(1, model.batch_size)  # what a round records: the statistics the buffer standardises rewards by
+    mean, std = model.replay_buffer.reward_statistics()
+    assert model.logger.name_to_value["train/reward_norm_mean"] == pytest.approx(float(np.mean(mean)))
+    assert model.logger.name_to_value["train/reward_norm_std"] == pytest.approx(float(np.mean(std)))
 
 
 class _DiscreteEnv(gym.Env):
