@@ -228,3 +228,25 @@ def test_checkpoint_table_regenerates_from_the_committed_snapshots(tmp_path, mon
     K.main()
     md = (tmp_path / "results" / "maac_semi_s2_checkpoints.md").read_text()
     assert "| 900,000 | 100.8 |" in md
+
+
+def test_reward_normaliser_reads_the_windows_of_a_saved_buffer(tmp_path, monkeypatch):
+    import numpy as np
+
+    from benchmarks.paper import ablations as A
+    from benchmarks.paper import reward_normaliser as R
+    from tests.maac.helpers import fill_buffer, small_model
+
+    run = C.Run("n48", "maac", "ForagingSemiClustered-v0", "test", folder=str(tmp_path / "runs"))
+    monkeypatch.setattr(A, "ablation_run", lambda name: run)
+    monkeypatch.setattr(C, "RESULTS", tmp_path / "results")
+    model = small_model()
+    fill_buffer(model, 50)
+    C.run_dir(run).mkdir(parents=True)
+    model.save_replay_buffer(C.run_dir(run) / "rl_model_replay_buffer_200_steps.pkl")
+    monkeypatch.setattr(sys, "argv", ["reward_normaliser.py", "--run", "n48", "--mark", "200"])
+    monkeypatch.setattr(R, "WINDOWS", ((0, 1e-4),))  # the first 100 transitions: 25 rows of 4 worlds
+    R.main()
+    rewards = model.replay_buffer.agent_rewards[:25].reshape(-1, model.n_agents).astype(np.float64)
+    md = (tmp_path / "results" / "reward_normaliser_n48.md").read_text()
+    assert f"| [0.0, 0.0) | {rewards.mean(0).mean():+.3f} | {rewards.std(0).mean():.3f} |" in md
