@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -105,15 +106,90 @@ def checkpoints(run: Run) -> list[tuple[int, Path]]:
     return [(steps, Path(path)) for steps, path in run_checkpoints(run_dir(run))]
 
 
+def preset(run: Run) -> dict:
+    """The hyperparameters the run's algorithm ships for its env (maac_sb3/hyperparams/<algo>.yml), {} if none."""
+    import yaml
+
+    path = ROOT / "maac_sb3" / "hyperparams" / f"{run.algo}.yml"
+    if not path.exists():
+        return {}
+    data = yaml.safe_load(path.read_text()) or {}
+    return dict(data.get(run.env) or data.get("default") or {})
+
+
+def budget(run: Run) -> int | None:
+    """The transitions the run trains for: its own ``-n``, else its preset's ``n_timesteps``."""
+    return run.budget if run.budget is not None else preset(run).get("n_timesteps")
+
+
 def finished(run: Run) -> bool:
     """Its final model is saved at its budget. Ctrl-C saves the model too (the zoo's way), but the manifest then
-    records fewer timesteps than the budget, and the run resumes like a killed one."""
+    records fewer timesteps than the budget, and the run resumes like a killed one; so does a run started from a
+    shorter one (``start_from``), whose manifest holds the shorter budget."""
     folder = run_dir(run)
     if not (folder / f"{run.env}.zip").exists():
         return False
     path = folder / "manifest.json"
-    manifest = json.loads(path.read_text()) if path.exists() else {}
-    return manifest.get("timesteps", 0) >= manifest.get("budget_timesteps", 0)
+    if not path.exists():
+        return True  # a run from before manifests: its final model is all there is
+    manifest = json.loads(path.read_text())
+    intended = (budget(run) or 0) if run.algo == "maac" else 0
+    return manifest.get("timesteps", 0) >= max(manifest.get("budget_timesteps", 0), intended)
+
+
+def _shown(path: Path) -> str:
+    """A path as the commands name it: relative to the repository root when it is inside."""
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+
+
+# hyperparameters that change how a run stores its experience, not what it learns from (the same samples either way:
+# tests/maac/test_maac_sb3.py), and the budget, which start_from extends
+STORAGE_ONLY = {"optimize_memory_usage", "n_timesteps"}
+
+
+def start_from(run: Run, source: Run) -> None:
+    """Begin ``run`` from the finished shorter run ``source`` (a grid row of the same preset): copy its run folder
+    and TensorBoard log into ``run``'s, so that training resumes it to ``run``'s budget instead of repeating its
+    transitions. Refused unless both are the same algorithm, env id, training seed and world (every field) with the
+    same hyperparameters but for the budget and how experience is stored. The manifest keeps the source's first
+    segment and its command, so the record says where the run began."""
+    import dataclasses
+
+    from maac_sb3.evaluate import parse_env_kwargs
+    from maac_sb3.harness.runs import trained_world
+    from mpe_foraging.lookup import config_for
+
+    src, dst = run_dir(source), run_dir(run)
+    if dst.exists():
+        raise SystemExit(f"{run.name}: {_shown(dst)} exists already; start_from only begins a new run")
+    if not finished(source):
+        raise SystemExit(f"{run.name}: {source.name} has not finished ({_shown(src)})")
+    import yaml
+
+    with open(src / run.env / "config.yml") as f:
+        saved = dict(yaml.load(f, Loader=yaml.UnsafeLoader))  # the zoo's own record of the hyperparameters used
+    wanted = preset(run)
+    ignored = STORAGE_ONLY | {"env_kwargs"}  # the world is compared field by field below
+    differ = sorted(k for k in set(saved) | set(wanted) if k not in ignored and saved.get(k) != wanted.get(k))
+    fresh = json.loads(json.dumps(dataclasses.asdict(config_for(run.env, **{
+        **wanted.get("env_kwargs", {}), **parse_env_kwargs(list(run.env_kwargs))}))))
+    recorded = trained_world(str(src), source.env)
+    checks = [(source.algo == run.algo, f"algorithm {source.algo} against {run.algo}"),
+              (source.env == run.env, f"env {source.env} against {run.env}"),
+              (source.seed == run.seed, f"training seed {source.seed} against {run.seed}"),
+              (not source.params and not run.params, "-params on either run"),
+              (not differ, f"hyperparameters {', '.join(differ)}"),
+              (recorded == fresh, "the world it trained in")]
+    bad = [why for ok, why in checks if not ok]
+    if bad:
+        raise SystemExit(f"{run.name} cannot start from {source.name}: they differ in " + "; ".join(bad))
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    # the replay buffers are gigabytes and never written again: hard links; everything else is a copy
+    shutil.copytree(src, dst, copy_function=lambda a, b: os.link(a, b) if a.endswith(".pkl") else shutil.copy2(a, b))
+    tb_src, tb_dst = ROOT / source.folder / "tb" / source.env, ROOT / run.folder / "tb" / run.env
+    if tb_src.is_dir():
+        for folder in sorted(tb_src.glob(f"{source.algo.upper()}_*")):
+            shutil.copytree(folder, tb_dst / folder.name)
 
 
 def train_command(run: Run) -> list[str]:
@@ -128,6 +204,8 @@ def train_command(run: Run) -> list[str]:
         cmd += ["--eval-freq", "-1"]
     if run.budget is not None:
         cmd += ["-n", str(run.budget)]
+    elif run.algo == "maac" and folder.is_dir() and budget(run):
+        cmd += ["-n", str(budget(run))]  # resumed: this run's budget, not its manifest's (start_from's is shorter)
     if run.algo == "maac":  # checkpoints, and validation on the validation worlds, every 100k transitions
         cmd += ["--save-freq", "100000", "--eval-freq", "100000", "--eval-episodes", str(VALIDATION_EPISODES)]
     if run.algo == "cpfa":

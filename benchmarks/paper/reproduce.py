@@ -3,6 +3,7 @@
     python benchmarks/paper/reproduce.py                    # evaluate committed models -> benchmarks/results/paper/
     python benchmarks/paper/reproduce.py --retrain          # first train (or resume) every run, then evaluate
     python benchmarks/paper/reproduce.py --retrain maac_semi cpfa_semi   # only these runs
+    python benchmarks/paper/reproduce.py --start-from maac_semi=n48 --retrain maac_semi   # on from a grid run
 
 Runs: maac_semi (with training seeds 1 and 2: maac_semi_s1, maac_semi_s2), maac_random, maac_clustered, maac_blocks
 (MAAC at the paper's scale, hours each on 2 cores; killed runs, and runs stopped with Ctrl-C before their budget,
@@ -33,8 +34,20 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--retrain", nargs="*", metavar="RUN", help=f"train these runs first (none named: all of "
                    f"{', '.join(C.RUNS)})")
+    p.add_argument("--start-from", nargs="*", default=[], metavar="RUN=GRID_ROW",
+                   help="before training, begin each RUN from a finished run of the training-world grid "
+                        "(benchmarks/paper/ablations.py) with the same preset, seed and world, e.g. maac_semi=n48: "
+                        "its first transitions are the grid run's, and --retrain trains it on to its budget")
     p.add_argument("--episodes", type=int, default=C.EPISODES)
     args = p.parse_args()
+    for pair in args.start_from:
+        from benchmarks.paper import ablations as A
+
+        name, _, row = pair.partition("=")
+        if name not in C.RUNS or row not in A.ABLATIONS:
+            raise SystemExit(f"reproduce.py: error: --start-from {pair!r}: give RUN=GRID_ROW with RUN one of "
+                             f"{', '.join(C.RUNS)} and GRID_ROW a row of ablations.py")
+        C.start_from(C.RUNS[name], A.ablation_run(row))
     if args.retrain is not None:
         names = args.retrain or list(C.RUNS)
         unknown = [n for n in names if n not in C.RUNS]

@@ -250,3 +250,55 @@ def test_reward_normaliser_reads_the_windows_of_a_saved_buffer(tmp_path, monkeyp
     rewards = model.replay_buffer.agent_rewards[:25].reshape(-1, model.n_agents).astype(np.float64)
     md = (tmp_path / "results" / "reward_normaliser_n48.md").read_text()
     assert f"| [0.0, 0.0) | {rewards.mean(0).mean():+.3f} | {rewards.std(0).mean():.3f} |" in md
+
+
+def _finished_source(tmp_path, seed=0, **world_changes):
+    """A finished 1M-transition grid-like run of the MAAC preset on disk: config.yml, manifest (with its world),
+    a checkpoint, its replay buffer and the final model (placeholders: start_from copies, it does not load)."""
+    import dataclasses
+
+    import yaml
+
+    from mpe_foraging.lookup import config_for
+
+    source = C.Run("grid_row", "maac", "ForagingSemiClustered-v0", "test", seed=seed, budget=1_000_000,
+                   folder=str(tmp_path / "grid"))
+    folder = C.run_dir(source)
+    (folder / source.env).mkdir(parents=True)
+    saved = {**C.preset(source), "n_timesteps": 1_000_000, "optimize_memory_usage": False}
+    (folder / source.env / "config.yml").write_text(yaml.dump(saved))
+    world = json.loads(json.dumps(dataclasses.asdict(config_for(source.env, **saved["env_kwargs"]))))
+    (folder / "manifest.json").write_text(json.dumps({"timesteps": 1_000_008, "budget_timesteps": 1_000_000,
+                                                      "world": {**world, **world_changes}}))
+    for name in ("rl_model_999960_steps.zip", "rl_model_replay_buffer_999960_steps.pkl", f"{source.env}.zip",
+                 "monitor.csv"):
+        (folder / name).write_bytes(b"x")
+    (tmp_path / "grid" / "tb" / source.env / "MAAC_1").mkdir(parents=True)
+    return source
+
+
+def test_a_paper_run_starts_from_a_finished_grid_run_of_its_preset(tmp_path):
+    import os
+
+    source = _finished_source(tmp_path)
+    run = C.Run("maac_semi", "maac", "ForagingSemiClustered-v0", "test", folder=str(tmp_path / "paper"))
+    C.start_from(run, source)
+    dst, src = C.run_dir(run), C.run_dir(source)
+    pkl = "rl_model_replay_buffer_999960_steps.pkl"
+    assert os.path.samefile(dst / pkl, src / pkl)  # the buffer is linked, not copied
+    assert not os.path.samefile(dst / "monitor.csv", src / "monitor.csv")  # a resumed run rewrites its monitor
+    assert (tmp_path / "paper" / "tb" / run.env / "MAAC_1").is_dir()
+    assert not C.finished(run)  # its manifest holds the grid's 1M; the run's budget is the preset's
+    cmd = C.train_command(run)
+    assert Path(flag(cmd, "--resume")) == dst and flag(cmd, "-n") == str(C.preset(run)["n_timesteps"])
+    with pytest.raises(SystemExit, match="exists already"):
+        C.start_from(run, source)
+
+
+@pytest.mark.parametrize("seed, world, why", [(1, {}, "training seed"), (0, {"n_agents": 5}, "the world")])
+def test_start_from_refuses_a_run_that_differs(tmp_path, seed, world, why):
+    source = _finished_source(tmp_path, seed=seed, **world)
+    run = C.Run("maac_semi", "maac", "ForagingSemiClustered-v0", "test", folder=str(tmp_path / "paper"))
+    with pytest.raises(SystemExit, match=why):
+        C.start_from(run, source)
+    assert not C.run_dir(run).exists()
