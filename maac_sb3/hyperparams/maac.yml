@@ -3,7 +3,8 @@
 # The paper's schedule with the reference implementation's defaults (docs/reference.md §1.4-1.5):
 # 35,000 training episodes x 100 steps (3.5M transitions; 30,000 episodes for the blocks world), 12 envs,
 # 4 update rounds each time the transition count crosses a multiple of 100, batch 1024, lr 1e-3, tau 1e-3,
-# gamma 0.99, reward_scale 100. About 2.2 hours on 2 CPU cores (benchmarks/results/maac_update.md).
+# gamma 0.99, reward_scale 100, in the paper's training world: 48 resources (docs/results.md §5). About 2.4
+# hours on 2 CPU cores (benchmarks/results/train_speed.md).
 #
 # A short budget: -n sets the transitions, e.g. a few minutes here:
 #   python -m maac_sb3.train --algo maac --env ForagingSemiClustered-v0 -n 40000 --eval-freq -1
@@ -16,8 +17,8 @@ default: &paper
   n_envs: 12
   env_kwargs:                # the world it trains in (validated and tested in the paper's: 256 resources, 1000 steps)
     max_steps: 100           # the paper trains on 100-step episodes and tests on 1000
-    n_resources: 256         # the paper's code trained on fewer (36, 48, 106); the grid that picks ours is running
-                             # (docs/results.md §5: benchmarks/paper/ablations.py --grid-only)
+    n_resources: 48          # the paper trained on few resources (its code: 36, 48, 106); the training-world grid
+                             # picked 48 at this update rate (docs/results.md §5: benchmarks/paper/ablations.py)
   learning_rate: 0.001       # pi_lr
   buffer_size: 1000000       # buffer_length
   optimize_memory_usage: true  # each observation stored once, episode ends kept aside: 1.21 GiB per 1M, not 2.31
