@@ -6,9 +6,10 @@
 
 Each ablation is maac on ForagingSemiClustered-v0 with the paper's hyperparameters and one change, trained for
 its budget (500k transitions unless it says otherwise) into runs/paper/ablations/<name>/ (git-ignored; it resumes
-from its last checkpoint like the paper runs). Its checkpoint at its budget is compared with the paper run's own at
-the same budget (runs/paper/maac/ForagingSemiClustered-v0_1/rl_model_<N>_steps.zip, from
-``reproduce.py --retrain maac_semi``), both acting by argmax and by sampling, on the evaluation seeds of every
+from its last checkpoint like the paper runs). Each of these first ablations keeps the 256 training resources of
+the paper run it changes (maac_semi as it trained before the preset moved to 48 resources), and its checkpoint at its
+budget is compared with that run's own at the same budget (measured while it was on disk, kept in the committed
+ablations.csv), both acting by argmax and by sampling, on the evaluation seeds of every
 experiment (nothing is tuned on them: each ablation is one fixed run). A test episode keeps what the ablation
 changed in the robots' observation (shared detections), not its training episodes' length or reward. Writes
 benchmarks/results/paper/ablations.{md,csv}.
@@ -54,11 +55,17 @@ ENV = C.LAYOUT_IDS["semi-clustered"]
 @dataclass(frozen=True)
 class Ablation:
     note: str
-    env_kwargs: tuple[str, ...] = ()
+    env_kwargs: tuple[str, ...] = ()  # the world's changes on top of the preset's
     params: tuple[str, ...] = ()
     seed: int = 0  # maac_semi's
     budget: int = BUDGET
     grid: bool = False  # a training-world grid run: judged on every 100k checkpoint, selected on validation
+
+
+def ablation(note: str, *env_kwargs: str, **fields) -> Ablation:
+    """One of the first ablations: the 256-resource paper run (maac_semi as it trained before the preset moved to
+    48 training resources) with one change, so it keeps that run's 256 training resources."""
+    return Ablation(note, env_kwargs=("n_resources:256", *env_kwargs), **fields)
 
 
 def grid(note: str, *env_kwargs: str, params: tuple[str, ...] = ("steps_per_update:200",), seed: int = 0
@@ -68,22 +75,22 @@ def grid(note: str, *env_kwargs: str, params: tuple[str, ...] = ("steps_per_upda
 
 
 ABLATIONS = {
-    "r_dis_per_metre": Ablation("distance shaping -0.5 per metre (5x the paper's; this world's default until the "
-                                "units fix)", env_kwargs=("r_dis:-0.5",)),
-    "horizon_1000": Ablation("1000-step training episodes (the test length) instead of 100",
-                             env_kwargs=("max_steps:1000",)),
-    "share_detections": Ablation("agents share what they sense (the paper's text; our default is off)",
-                                 env_kwargs=("share_detections:True",)),
-    "no_distance_reward": Ablation("no distance shaping (r_dis 0)", env_kwargs=("r_dis:0.0",)),
-    "seed_1": Ablation("nothing: the paper's run with training seed 1 (how much a seed moves the numbers)", seed=1),
-    "buffer_1_5M": Ablation("a replay buffer as large as the run (1.5M transitions; the paper's 1M starts "
+    "r_dis_per_metre": ablation("distance shaping -0.5 per metre (5x the paper's; this world's default until the "
+                                "units fix)", "r_dis:-0.5"),
+    "horizon_1000": ablation("1000-step training episodes (the test length) instead of 100", "max_steps:1000"),
+    "share_detections": ablation("agents share what they sense (the paper's text; our default is off)",
+                                 "share_detections:True"),
+    "no_distance_reward": ablation("no distance shaping (r_dis 0)", "r_dis:0.0"),
+    "seed_1": ablation("nothing: the paper's run with training seed 1 (how much a seed moves the numbers)", seed=1),
+    "buffer_1_5M": ablation("a replay buffer as large as the run (1.5M transitions; the paper's 1M starts "
                             "overwriting at 1M)", params=("buffer_size:1500000",), budget=1_500_000),
     # the training-world grid (train as the paper did): 1M transitions each, tested on the 256-resource world.
     # Centre: 48 resources (the paper code's small semi-clustered world, in our pile split), the paper code's
     # update rate (4 rounds per 200 transitions), 100-step episodes; each other row changes one of the three.
     "n48_spu200": grid("48 training resources and the paper code's update rate (4 rounds per 200 transitions)",
                        "n_resources:48"),
-    "n256_spu200": grid("256 training resources (the test world's), 4 rounds per 200 transitions"),
+    "n256_spu200": grid("256 training resources (the test world's), 4 rounds per 200 transitions",
+                        "n_resources:256"),
     "n24_spu200": grid("24 training resources, 4 rounds per 200 transitions", "n_resources:24"),
     "n96_spu200": grid("96 training resources, 4 rounds per 200 transitions", "n_resources:96"),
     "n48": grid("48 training resources, the reference's update rate (4 rounds per 100 transitions)",
@@ -388,8 +395,10 @@ def main() -> None:
         return
     models = []  # (name, label, budget, checkpoint, test world): the paper run at every budget an ablation uses, first
     for budget in sorted({a.budget for a in ABLATIONS.values() if not a.grid}):
-        models.append(("maac_semi", "maac_semi (the paper's run, its checkpoint)", budget,
-                       at_budget(C.RUNS["maac_semi"], budget), {}))
+        # the first ablations' reference: maac_semi as it trained on 256 resources, measured while its checkpoints
+        # were on disk (the paper run of that name now trains on 48, so its checkpoints are not this reference)
+        models.append(("maac_semi", "maac_semi on 256 training resources (the paper's run before the preset moved "
+                       "to 48; its checkpoint)", budget, None, {}))
         models += [(name, f"{name}: {a.note}", budget, at_budget(ablation_run(name), budget),
                     test_world(ablation_run(name))) for name, a in ABLATIONS.items()
                    if a.budget == budget and not a.grid]
