@@ -91,6 +91,11 @@ def model_path(name: str) -> Path:
     return MODELS / f"{base_name(name)}.zip"
 
 
+# the paper runs as they trained on 256 resources, before the preset moved to the paper's 48 (docs/results.md §5):
+# kept as the ablation they are, under their names, for the diagnostics written about them
+N256 = MODELS / "n256"
+
+
 def available(name: str) -> bool:
     return model_path(name).exists()
 

@@ -1,6 +1,6 @@
 """Where MAAC's 1000-step test episodes go wrong: what its robots sense and do, 100 steps at a time, beside DDSA.
 
-    python benchmarks/paper/maac_horizon_diagnostic.py      # the committed maac_semi (reproduce.py runs this)
+    python benchmarks/paper/maac_horizon_diagnostic.py      # the 256-resource maac_semi (reproduce.py runs this)
     python benchmarks/paper/maac_horizon_diagnostic.py --model PATH.zip --label ckpt_500k --out NAME
         [--env-kwargs share_detections:True]
 
@@ -80,13 +80,14 @@ def trace(model, action_mode: str, episodes: int, deterministic: bool, **world) 
     return rows
 
 
-COMMITTED_OUT = "maac_horizon_semi_3_5M"  # what reproduce.py writes from the committed maac_semi
+COMMITTED_OUT = "maac_horizon_semi_3_5M"  # what reproduce.py writes from the 256-resource maac_semi (models/n256)
 
 
 def run(episodes: int = C.EPISODES, model: str | None = None, label: str = "maac_semi", out: str = COMMITTED_OUT,
         world: dict | None = None) -> str:
-    """The diagnostic of ``model`` (default: the committed maac_semi) beside DDSA; writes <out>.md/.csv."""
-    model = str(C.model_path("maac_semi")) if model is None else model
+    """The diagnostic of ``model`` (default: the committed maac_semi as it trained on 256 resources, which the
+    diagnostic's text in docs/results.md §4 is about) beside DDSA; writes <out>.md/.csv."""
+    model = str(C.N256 / "maac_semi.zip") if model is None else model
     world = dict(world or {})
     if not Path(model).exists():
         return f"(maac_horizon_diagnostic: no model {model}; train it first)"
@@ -124,7 +125,7 @@ def run(episodes: int = C.EPISODES, model: str | None = None, label: str = "maac
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--model", help="a MAAC model .zip (default: the committed maac_semi)")
+    p.add_argument("--model", help="a MAAC model .zip (default: the committed 256-resource maac_semi)")
     p.add_argument("--label", default="maac_semi")
     p.add_argument("--out", default=COMMITTED_OUT)
     p.add_argument("--episodes", type=int, default=C.EPISODES)

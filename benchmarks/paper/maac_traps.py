@@ -5,7 +5,7 @@
 A MAAC actor has no memory: its action is a function of what it observes now. Acting by argmax, a robot that
 stands still and chooses "no-op" sees the same observation next step and chooses it again, for as long as nothing
 else moves near it; a short back-and-forth can close on itself the same way. Sampling its policy breaks such loops.
-This measures how much of a 1000-step test episode the robots spend that way, for the committed maac_semi and for
+This measures how much of a 1000-step test episode the robots spend that way, for the 256-resource maac_semi and for
 each training-world grid row's best-on-validation snapshot (seed 0, benchmarks/paper/models/grid/), by argmax
 and by sampling, beside CPFA and DDSA, on ForagingSemiClustered-v0's test worlds (seeds 1000..1019):
 
@@ -112,8 +112,8 @@ def grid_models() -> list[tuple[str, object, dict]]:
 def run(episodes: int = C.EPISODES) -> str:
     from maac_sb3.harness.runs import load_for_predict
 
-    maac = [("maac_semi (3.5M)", load_for_predict("maac", str(C.model_path("maac_semi"))), {})] \
-        if C.available("maac_semi") else []
+    n256 = C.N256 / "maac_semi.zip"  # the 256-resource paper run that §7 of docs/results.md measures
+    maac = [("maac_semi (3.5M)", load_for_predict("maac", str(n256)), {})] if n256.exists() else []
     rows = []
     for label, model, world in maac + grid_models():
         for mode, deterministic in (("argmax", True), ("sampled", False)):

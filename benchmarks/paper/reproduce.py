@@ -26,7 +26,7 @@ from benchmarks.paper import (fig5_foraging, fig6_agent_collisions, fig8_block_c
 EXPERIMENTS = [("Experiment 1 (Fig. 5)", fig5_foraging), ("Experiment 2 (Table II)", table2_robustness),
                ("Experiment 3 (Fig. 6)", fig6_agent_collisions), ("Experiment 4 (Fig. 8)", fig8_block_collisions),
                ("Learning curves", learning_curves),
-               ("Why MAAC falls behind: the committed maac_semi over 1000 steps", maac_horizon_diagnostic),
+               ("Why MAAC falls behind: the 256-resource maac_semi over 1000 steps", maac_horizon_diagnostic),
                ("Headline (the README's table)", headline)]
 
 
