@@ -39,6 +39,8 @@ def main() -> None:
                         "(benchmarks/paper/ablations.py) with the same preset, seed and world, e.g. maac_semi=n48: "
                         "its first transitions are the grid run's, and --retrain trains it on to its budget")
     p.add_argument("--episodes", type=int, default=C.EPISODES)
+    p.add_argument("--train-only", action="store_true", help="train and publish the --retrain runs, then stop (a "
+                   "queue of runs regenerates the experiments once, after)")
     args = p.parse_args()
     for pair in args.start_from:
         from benchmarks.paper import ablations as A
@@ -55,6 +57,8 @@ def main() -> None:
             raise SystemExit(f"reproduce.py: error: unknown run {unknown[0]!r}; valid: {', '.join(C.RUNS)}")
         for name in names:
             C.train(name)
+    if args.train_only:
+        return
     t0 = time.perf_counter()
     for title, module in EXPERIMENTS:
         t = time.perf_counter()
