@@ -302,3 +302,34 @@ def test_start_from_refuses_a_run_that_differs(tmp_path, seed, world, why):
     with pytest.raises(SystemExit, match=why):
         C.start_from(run, source)
     assert not C.run_dir(run).exists()
+
+
+def test_headline_gives_maac_over_its_training_seeds(tmp_path, monkeypatch):
+    """Two committed seeds of maac_semi, each with its validation scores and snapshots: the headline's MAAC rows are
+    the mean over the seeds of each seed's best-on-validation (or last) model, with the CI over the seeds."""
+    import shutil
+
+    from benchmarks.paper import headline as H
+
+    monkeypatch.setattr(C, "MODELS", tmp_path)
+    monkeypatch.setattr(C, "MAX_STEPS", 100)  # short test episodes: the same selection and arithmetic
+    grid = C.ROOT / "benchmarks" / "paper" / "models" / "grid"
+    for name, best, last in (("maac_semi", "n48_900000", "n48_1000000"), ("maac_semi_s1", "n48_s1_700000",
+                                                                          "n48_s1_1000000")):
+        (tmp_path / name).mkdir()
+        marks = {int(best.rsplit("_", 1)[1]): best, int(last.rsplit("_", 1)[1]): last}
+        for mark, snap in marks.items():
+            shutil.copyfile(grid / f"{snap}.pt", tmp_path / name / f"{mark}.pt")
+        (tmp_path / f"{name}.zip").write_bytes(b"")  # committed (the rows read the snapshots)
+        validation = [{"transitions": m, "collected": 50.0 + (m == min(marks)) * 10, "collected_ci95": 1.0}
+                      for m in sorted(marks)]
+        (tmp_path / f"{name}.json").write_text(json.dumps({"validation": validation}))
+    rows = {(r["mode"], r["selection"]): r for r in H.maac_rows(1)}
+    best = rows[("argmax", "best")]
+    assert best["runs"] == "maac_semi maac_semi_s1" and best["marks"] == "900000 700000"
+    assert rows[("argmax", "last")]["marks"] == "1000000 1000000"
+    per_seed = [C.evaluate_snapshot(tmp_path / n / f"{m}.pt", "ForagingSemiClustered-v0", 1).collected_at[0, -1]
+                for n, m in (("maac_semi", 900_000), ("maac_semi_s1", 700_000))]
+    m, h = C.mean_ci(per_seed)
+    assert best["ci_over"] == "seeds" and best["semi-clustered_mean"] == round(m, 2)
+    assert best["semi-clustered_ci95"] == round(h, 2)
