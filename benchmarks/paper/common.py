@@ -313,6 +313,11 @@ def snapshot_path(name: str, mark: int) -> Path:
     return MODELS / base_name(name) / f"{mark}.pt"
 
 
+def snapshot_marks(name: str) -> list[int]:
+    """The transitions of a paper run's committed policy snapshots, oldest first."""
+    return sorted(int(p.stem) for p in (MODELS / base_name(name)).glob("*.pt") if p.stem.isdigit())
+
+
 def validation_rows(folder: Path) -> list[dict]:
     """A MAAC run's validation scores (its validation.csv, written during training) by 100k mark."""
     path = folder / "validation.csv"
@@ -390,7 +395,7 @@ def selected_mark(name: str, which: str) -> int | None:
     if which == "best":
         rows = record(base_name(name)).get("validation") or []
         return max(rows, key=lambda r: (r["collected"], -r["transitions"]))["transitions"] if rows else None
-    marks = [int(p.stem) for p in (MODELS / base_name(name)).glob("*.pt") if p.stem.isdigit()]
+    marks = snapshot_marks(name)
     return max(marks) if marks else None
 
 

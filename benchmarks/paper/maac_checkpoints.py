@@ -34,7 +34,7 @@ def main() -> None:
     p.add_argument("--every", type=int, default=1, help="evaluate every k-th checkpoint (the last always)")
     args = p.parse_args()
     run = C.RUNS[args.run]
-    snapshots = sorted((int(p.stem), p) for p in (C.MODELS / run.name).glob("*.pt") if p.stem.isdigit())
+    snapshots = [(mark, C.snapshot_path(run.name, mark)) for mark in C.snapshot_marks(run.name)]
     found = snapshots or C.checkpoints(run)
     if not found:
         raise SystemExit(f"maac_checkpoints.py: error: no snapshots in benchmarks/paper/models/{run.name}/ and no "
