@@ -28,7 +28,12 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     for n in n48 n48_anneal n48_site n48_mid n48_spu50 n48_len200_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
+    python benchmarks/paper/ablations.py --train n48_buffer_1_5M --skip-evaluation  # on from n48's 1M (start)
     python benchmarks/paper/ablations.py --grid-only
+
+A row with ``start`` goes on from that row's finished run (common.start_from: its folder is copied, the row's
+``-params`` written into the copy's config.yml, so ``n48_buffer_1_5M`` resumes n48's 1M checkpoint with a larger
+replay buffer, grown from n48's); the table takes its first checkpoints' rows from that row's.
 
 Then training seeds 1 and 2 of the rows that lead (``<row>_s1``, ``<row>_s2``: n48, n48_spu200,
 n48_spu200_site and n48_spu200_anneal so far); the table adds each group's mean over its seeds, with a 95 % CI
@@ -60,6 +65,7 @@ class Ablation:
     seed: int = 0  # maac_semi's
     budget: int = BUDGET
     grid: bool = False  # a training-world grid run: judged on every 100k checkpoint, selected on validation
+    start: str | None = None  # a finished grid row this one goes on from (common.start_from): its first transitions
 
 
 def ablation(note: str, *env_kwargs: str, **fields) -> Ablation:
@@ -126,6 +132,12 @@ ABLATIONS = {
                               "same 40,000 rounds (and wall time) as n48's 1M, on half the experience: does "
                               "learning follow rounds?", "n_resources:48", params=("steps_per_update:50",)),
                          budget=500_000),
+    # the turn near 1M (the 1M replay buffer starts overwriting there): n48 seed 0 went on to 3.5M as maac_semi
+    # with its 1M buffer; this row goes on from the same 1M checkpoint with room for every transition to 1.5M
+    "n48_buffer_1_5M": replace(grid("the grid's lead (n48) from its 1M checkpoint on to 1.5M with a 1.5M-transition "
+                                    "replay buffer (grown from n48's, nothing overwritten): maac_semi goes on from "
+                                    "the same checkpoint with the paper's 1M buffer", "n_resources:48",
+                                    params=("buffer_size:1500000",)), budget=1_500_000, start="n48"),
     "n48_len200_spu200": grid("48 training resources, 200-step training episodes (the paper code's 48-resource run), "
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }
@@ -254,9 +266,15 @@ def grid_rows(episodes: int, remeasure: bool = False) -> list[dict]:
             continue
         run = ablation_run(name)
         found = grid_checkpoints(run)
-        marks = sorted(set(found) | {m for (n, m) in earlier if n == name})
+        # a row that went on from another (a.start) has that row's checkpoints up to its budget: their rows, not
+        # measured again
+        inherited = {int(r["transitions"]): r for r in rows if a.start is not None and r["name"] == a.start
+                     and int(r["transitions"]) <= ABLATIONS[a.start].budget}
+        marks = sorted(set(found) | set(inherited) | {m for (n, m) in earlier if n == name})
         for mark in marks:
-            if mark in found and (remeasure or (name, mark) not in earlier):
+            if mark in inherited:
+                rows.append({**inherited[mark], "name": name})
+            elif mark in found and (remeasure or (name, mark) not in earlier):
                 rows.append(grid_measure(name, mark, found[mark], test_world(run), episodes))
             else:
                 rows.append({**earlier[(name, mark)], **({} if mark in found else {"kept": "1"})})
@@ -385,7 +403,10 @@ def main() -> None:
     for name in args.train:
         if name not in ABLATIONS:
             raise SystemExit(f"ablations.py: error: unknown ablation {name!r}; valid: {', '.join(ABLATIONS)}")
-        cmd = C.train_command(ablation_run(name))
+        run, start = ablation_run(name), ABLATIONS[name].start
+        if start is not None and not C.run_dir(run).exists():
+            C.start_from(run, ablation_run(start))
+        cmd = C.train_command(run)
         if cmd:
             C.run_training(cmd)
     if args.skip_evaluation:

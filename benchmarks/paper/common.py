@@ -156,8 +156,11 @@ def start_from(run: Run, source: Run) -> None:
     """Begin ``run`` from the finished shorter run ``source`` (a grid row of the same preset): copy its run folder
     and TensorBoard log into ``run``'s, so that training resumes it to ``run``'s budget instead of repeating its
     transitions. Refused unless both are the same algorithm, env id, training seed and world (every field) with the
-    same hyperparameters but for the budget and how experience is stored. The manifest keeps the source's first
-    segment and its command, so the record says where the run began."""
+    same hyperparameters but for the budget, how experience is stored, and what ``run``'s own ``-params`` change
+    (a grid row that goes on from another with one change, e.g. a larger replay buffer): those are written into
+    the copied config.yml, which the resumed segments train with, and the manifest's ``started_from`` says from
+    what and with which values changed. The manifest keeps the source's first segment and its command, so the
+    record says where the run began."""
     import dataclasses
 
     from maac_sb3.evaluate import parse_env_kwargs
@@ -173,8 +176,9 @@ def start_from(run: Run, source: Run) -> None:
 
     with open(src / run.env / "config.yml") as f:
         saved = dict(yaml.load(f, Loader=yaml.UnsafeLoader))  # the zoo's own record of the hyperparameters used
-    wanted = preset(run)
-    ignored = STORAGE_ONLY | {"env_kwargs"}  # the world is compared field by field below
+    changed = parse_env_kwargs(list(run.params))  # the same key:value syntax as -params
+    wanted = {**preset(run), **changed}
+    ignored = STORAGE_ONLY | {"env_kwargs"} | set(changed)  # the world is compared field by field below
     differ = sorted(k for k in set(saved) | set(wanted) if k not in ignored and saved.get(k) != wanted.get(k))
     fresh = json.loads(json.dumps(dataclasses.asdict(config_for(run.env, **{
         **wanted.get("env_kwargs", {}), **parse_env_kwargs(list(run.env_kwargs))}))))
@@ -182,7 +186,7 @@ def start_from(run: Run, source: Run) -> None:
     checks = [(source.algo == run.algo, f"algorithm {source.algo} against {run.algo}"),
               (source.env == run.env, f"env {source.env} against {run.env}"),
               (source.seed == run.seed, f"training seed {source.seed} against {run.seed}"),
-              (not source.params and not run.params, "-params on either run"),
+              (not source.params, f"-params on {source.name}"),
               (not differ, f"hyperparameters {', '.join(differ)}"),
               (recorded == fresh, "the world it trained in")]
     bad = [why for ok, why in checks if not ok]
@@ -191,6 +195,18 @@ def start_from(run: Run, source: Run) -> None:
     dst.parent.mkdir(parents=True, exist_ok=True)
     # the replay buffers are gigabytes and never written again: hard links; everything else is a copy
     shutil.copytree(src, dst, copy_function=lambda a, b: os.link(a, b) if a.endswith(".pkl") else shutil.copy2(a, b))
+    if changed:  # the resumed segments read the run's hyperparameters from its config.yml
+        config = dst / run.env / "config.yml"
+        with open(config) as f:
+            record = yaml.load(f, Loader=yaml.UnsafeLoader)  # the zoo's OrderedDict, written back as it was
+        for k, v in changed.items():
+            record[k] = v
+        with open(config, "w") as f:
+            yaml.dump(record, f)
+        manifest = json.loads((dst / "manifest.json").read_text())
+        manifest["started_from"] = {"run": source.name, "folder": _shown(src), "timesteps": manifest["timesteps"],
+                                    "changed": {k: [saved.get(k), v] for k, v in changed.items()}}
+        (dst / "manifest.json").write_text(json.dumps(manifest, indent=1))
     tb_src, tb_dst = ROOT / source.folder / "tb" / source.env, ROOT / run.folder / "tb" / run.env
     if tb_src.is_dir():
         for folder in sorted(tb_src.glob(f"{source.algo.upper()}_*")):

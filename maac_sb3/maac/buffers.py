@@ -115,6 +115,26 @@ class MAACReplayBuffer(ReplayBuffer):
             state[k] = full
         self.__dict__.update(state)
 
+    def grow(self, buffer_size: int) -> bool:
+        """Raise the capacity to ``buffer_size`` transitions over all envs, keeping every stored transition where it
+        is: a run resumed with a larger ``buffer_size`` than its checkpoint's buffer was made with (MAAC's
+        ``load_replay_buffer``). A smaller or equal size changes nothing (the loaded buffer is kept, as SB3 keeps
+        it). Only a buffer that has not wrapped yet can grow: once full, its rows are no longer in the order they
+        were written. Returns whether it grew."""
+        rows = max(buffer_size // self.n_envs, 1)
+        if rows <= self.buffer_size:
+            return False
+        if self.full:
+            raise ValueError(f"a full replay buffer ({self.buffer_size * self.n_envs} transitions, wrapped) cannot "
+                             f"grow to {buffer_size}: resume from a checkpoint before it filled")
+        for k in self._row_arrays():
+            old = getattr(self, k)
+            new = np.zeros((rows, *old.shape[1:]), dtype=old.dtype)
+            new[: len(old)] = old
+            setattr(self, k, new)
+        self.buffer_size = rows
+        return True
+
     def n_transitions(self) -> int:
         """Transitions stored, over all envs."""
         return self.size() * self.n_envs

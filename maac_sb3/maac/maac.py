@@ -408,6 +408,15 @@ class MAAC(OffPolicyAlgorithm):
                 f"the model in {path} does not match the env: {err}. A MAAC model only runs on envs with the "
                 "observation and action spaces it was trained on (same n_agents, obs_dim and n_actions)") from None
 
+    def load_replay_buffer(self, path, truncate_last_traj: bool = True) -> None:
+        """As SB3's; a buffer smaller than this model's ``buffer_size`` (a run resumed with a larger one) grows to
+        it, keeping every stored transition (:meth:`MAACReplayBuffer.grow`). SB3 would keep the loaded capacity
+        and start overwriting where the old run would have."""
+        super().load_replay_buffer(path, truncate_last_traj)
+        before = self.replay_buffer.buffer_size * self.replay_buffer.n_envs
+        if self.replay_buffer.grow(self.buffer_size) and self.verbose:
+            print(f"Replay buffer grown from {before} to {self.buffer_size} transitions (this model's buffer_size)")
+
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         """As SB3's, with a message that names the shapes when the env does not match the model."""
         try:

@@ -295,6 +295,54 @@ def test_a_paper_run_starts_from_a_finished_grid_run_of_its_preset(tmp_path):
         C.start_from(run, source)
 
 
+def test_a_run_starts_from_another_with_the_hyperparameters_its_params_change(tmp_path):
+    """A grid row that goes on from another with one change (n48_buffer_1_5M: a larger replay buffer): the change
+    is written into the copied config.yml, which a resumed run trains with, and the manifest says so."""
+    import yaml
+
+    source = _finished_source(tmp_path)
+    run = C.Run("n48_buffer", "maac", "ForagingSemiClustered-v0", "test", params=("buffer_size:1500000",),
+                budget=1_500_000, folder=str(tmp_path / "row"))
+    C.start_from(run, source)
+    with open(C.run_dir(run) / run.env / "config.yml") as f:
+        config = dict(yaml.load(f, Loader=yaml.UnsafeLoader))
+    assert config["buffer_size"] == 1_500_000
+    assert {k: v for k, v in config.items() if k != "buffer_size"} == \
+        {k: v for k, v in {**C.preset(source), "n_timesteps": 1_000_000, "optimize_memory_usage": False}.items()
+         if k != "buffer_size"}
+    with open(C.run_dir(source) / source.env / "config.yml") as f:  # the source's record is untouched
+        assert dict(yaml.load(f, Loader=yaml.UnsafeLoader))["buffer_size"] == C.preset(source)["buffer_size"]
+    started = json.loads((C.run_dir(run) / "manifest.json").read_text())["started_from"]
+    assert started["run"] == "grid_row" and started["timesteps"] == 1_000_008
+    assert started["changed"] == {"buffer_size": [C.preset(source)["buffer_size"], 1_500_000]}
+    assert flag(C.train_command(run), "-n") == "1500000"  # resumed to its own budget
+    # a change the run does not name is still refused
+    other = C.Run("n48_other", "maac", "ForagingSemiClustered-v0", "test", params=("buffer_size:1500000",),
+                  folder=str(tmp_path / "other"))
+    (C.run_dir(source) / source.env / "config.yml").write_text(yaml.dump(
+        {**C.preset(source), "n_timesteps": 1_000_000, "batch_size": 7}))
+    with pytest.raises(SystemExit, match="batch_size"):
+        C.start_from(other, source)
+
+
+def test_a_grid_row_that_goes_on_from_another_reuses_its_rows(tmp_path, monkeypatch):
+    """ablations.grid_rows: the row's checkpoints up to its start row's budget are that row's, not measured again."""
+    from benchmarks.paper import ablations as A
+
+    monkeypatch.setattr(A, "ABLATIONS", {
+        "n48": A.grid("lead", "n_resources:48", params=()),
+        "n48_more": A.replace(A.grid("on", "n_resources:48", params=("buffer_size:1500000",)), budget=1_500_000,
+                              start="n48")})
+    monkeypatch.setattr(A, "grid_checkpoints", lambda run: {})
+    monkeypatch.setattr(C, "RESULTS", tmp_path)
+    row = {"validation": "90.0", "validation_ci95": "1", "argmax_at_1000": "80"}
+    C.write_csv(tmp_path / "ablation_grid.csv", [{"name": "n48", "transitions": m, **row} for m in (900_000, 1_000_000)]
+                + [{"name": "n48_more", "transitions": 1_100_000, **row}])
+    rows = A.grid_rows(episodes=1)
+    assert [(r["name"], int(r["transitions"])) for r in rows] == [
+        ("n48", 900_000), ("n48", 1_000_000), ("n48_more", 900_000), ("n48_more", 1_000_000), ("n48_more", 1_100_000)]
+
+
 @pytest.mark.parametrize("seed, world, why", [(1, {}, "training seed"), (0, {"n_agents": 5}, "the world")])
 def test_start_from_refuses_a_run_that_differs(tmp_path, seed, world, why):
     source = _finished_source(tmp_path, seed=seed, **world)

@@ -197,6 +197,48 @@ def test_maac_replay_buffer_saves_its_filled_rows_only(tmp_path):
     assert model.replay_buffer.pos == 35
 
 
+@pytest.mark.parametrize("optimize_memory_usage", [False, True])
+def test_maac_resumed_with_a_larger_buffer_grows_the_loaded_one(tmp_path, optimize_memory_usage):
+    from tests.maac.helpers import fill_buffer
+
+    small = small_model(n_envs=2, buffer_size=100, optimize_memory_usage=optimize_memory_usage)
+    fill_buffer(small, steps=30)  # 30 of 50 rows
+    small.save(tmp_path / "m")
+    small.save_replay_buffer(tmp_path / "buffer.pkl")
+    before = small.replay_buffer
+    big = MAAC.load(tmp_path / "m", env=small_env(n_envs=2), buffer_size=300)  # as a resume with -params would
+    big.load_replay_buffer(tmp_path / "buffer.pkl")
+    after = big.replay_buffer
+    assert after.buffer_size == 150 and after.pos == 30 and not after.full
+    for name in after._row_arrays():
+        assert getattr(after, name).shape[0] == 150
+        np.testing.assert_array_equal(getattr(after, name)[:30], getattr(before, name)[:30])
+    np.testing.assert_array_equal(after.reward_statistics()[0], before.reward_statistics()[0])
+    np.random.seed(3)
+    got = after.sample(16)
+    np.random.seed(3)
+    want = before.sample(16)  # the same rows: both draw from the 30 filled ones
+    for x, y in zip(got, want):
+        th.testing.assert_close(x, y, rtol=0, atol=0)
+    fill_buffer(big, steps=40)  # 70 rows: past the old capacity of 50, nothing overwritten
+    assert after.pos == 70 and not after.full
+    np.testing.assert_array_equal(after.observations[:30], before.observations[:30])
+    # a buffer loaded into a model with a smaller or equal buffer_size is kept as it is (SB3's behaviour)
+    same = MAAC.load(tmp_path / "m", env=small_env(n_envs=2))
+    same.load_replay_buffer(tmp_path / "buffer.pkl")
+    assert same.replay_buffer.buffer_size == 50
+
+
+def test_maac_a_wrapped_replay_buffer_refuses_to_grow():
+    from tests.maac.helpers import fill_buffer
+
+    model = small_model(n_envs=2, buffer_size=20)
+    fill_buffer(model, steps=15)  # 10 rows: wrapped
+    assert model.replay_buffer.full
+    with pytest.raises(ValueError, match="cannot grow"):
+        model.replay_buffer.grow(100)
+
+
 def test_maac_zip_records_its_world_and_evaluation_reads_it(tmp_path):
     from maac_sb3 import MAAC
     from maac_sb3.common import ForagingVecEnv
