@@ -437,6 +437,96 @@ def over_seeds(per_seed: list) -> tuple[float, float, str]:
     return m, h, "episodes"
 
 
+WHICH = {"best": "best on validation", "last": "last"}
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A row of an experiment: a committed model (CPFA, DDSA: ``name``), or a MAAC run over its committed training
+    seeds (``name`` the seed-0 run, e.g. maac_semi with maac_semi_s1, ...; ``which`` its model, best on validation
+    or last; acting by argmax or sampling)."""
+
+    label: str
+    name: str
+    which: str | None = None
+    deterministic: bool = True
+
+
+def maac_entries(group: str) -> list[Entry]:
+    """MAAC's four rows for the run ``group`` over its seeds: best on validation and last, by argmax and sampled.
+    Every published MAAC row gives both selections."""
+    return [Entry(f"MAAC{'' if det else ' sampled'}, {WHICH[which]}", group, which, det)
+            for det in (True, False) for which in SELECTIONS]
+
+
+def entry_runs(entry: Entry) -> list[str]:
+    """The committed runs an entry's numbers come from (MAAC: each training seed's)."""
+    return seed_runs(entry.name) if entry.which is not None else [entry.name] if available(entry.name) else []
+
+
+_RESULTS_CACHE: dict = {}
+
+
+def results_by_run(entry: Entry, env_id: str, episodes: int = EPISODES) -> dict:
+    """The entry's test results on ``env_id`` by run: one evaluation per committed training seed of a MAAC entry
+    (each seed's selected model; a seed without it, e.g. no validation record, is left out), one for the others;
+    {} if none. Kept for the process, so reproduce.py's experiments and headline evaluate each model once."""
+    key = (entry.name, entry.which, entry.deterministic, env_id, episodes, str(MODELS), MAX_STEPS)
+    if key not in _RESULTS_CACHE:
+        if entry.which is None:
+            got = {entry.name: evaluate(entry.name, env_id, episodes)} if available(entry.name) else {}
+        else:
+            got = {n: r for n in seed_runs(entry.name)
+                   if (r := evaluate_selected(n, entry.which, env_id, episodes, entry.deterministic)) is not None}
+        _RESULTS_CACHE[key] = got
+    return _RESULTS_CACHE[key]
+
+
+def results(entry: Entry, env_id: str, episodes: int = EPISODES) -> list:
+    """``results_by_run``'s evaluations, seed 0 first."""
+    return list(results_by_run(entry, env_id, episodes).values())
+
+
+def entry_marks(entry: Entry) -> list[tuple[str, int | None]]:
+    """(run, transitions of its selected model) for each seed of a MAAC entry that has one."""
+    if entry.which is None:
+        return []
+    return [(n, selected_mark(n, entry.which)) for n in seed_runs(entry.name)
+            if selected_mark(n, entry.which) is not None or entry.which == "last"]
+
+
+def stat(res: list, metric) -> tuple[float, float, str]:
+    """``metric(result)`` (per test episode) over an entry's results: over_seeds (the seeds' means with more than
+    one seed, else the episodes)."""
+    return over_seeds([np.asarray(metric(r), dtype=float) for r in res])
+
+
+def pm_stat(res: list, metric, digits: int = 1) -> str:
+    from maac_sb3.evaluate import _pm
+
+    m, h, _ = stat(res, metric)
+    return _pm(m, h, digits)
+
+
+def seeds_note(entries: list[Entry]) -> list[str]:
+    """The line that says which MAAC runs (training seeds) and selected models an experiment's MAAC rows use."""
+    maac = [e for e in entries if e.which is not None]
+    if not maac:
+        return []
+    parts = []
+    for e in maac:
+        marks = entry_marks(e)
+        if marks and e.deterministic:
+            parts.append(f"{WHICH[e.which]}: " + ", ".join(f"`{n}` at {m:,}" if m else f"`{n}` (its final model)"
+                                                           for n, m in marks))
+    runs = sorted({n for e in maac for n in entry_runs(e)}, key=lambda n: (n, RUNS[n].seed))
+    text = (f"MAAC over its committed training seeds ({', '.join(f'`{n}`' for n in runs) or 'none'}): a MAAC cell is "
+            "the mean over the seeds with a 95 % CI over the seeds' means (with one seed, over its test episodes); "
+            "each seed contributes its model selected on the validation worlds (best on validation) or its last, "
+            "acting by argmax (as the reference evaluates) or sampling its policy (as in training).")
+    return ["", text + (" Models: " + "; ".join(parts) + "." if parts else "")]
+
+
 def mean_ci(x) -> tuple[float, float]:
     from maac_sb3.common.evaluation import mean_ci as ci
 

@@ -2,7 +2,8 @@
 
     python benchmarks/paper/fig8_block_collisions.py [--episodes 20]
 
-MAAC trained there (30,000 episodes x 100 steps), CPFA tuned there by the GA, DDSA. The paper: MAAC 43.9 % fewer
+MAAC trained there (30,000 episodes x 100 steps; over its committed training seeds, each by its best model on
+validation and by its last, by argmax and sampled), CPFA tuned there by the GA, DDSA. The paper: MAAC 43.9 % fewer
 than DDSA and 50.93 % fewer than CPFA. Writes benchmarks/results/paper/fig8.{csv,md,png}.
 """
 
@@ -10,41 +11,50 @@ from __future__ import annotations
 
 from benchmarks.paper import common as C
 
-MODELS = {"DDSA": "ddsa", "CPFA": "cpfa_blocks", "MAAC": "maac_blocks", "MAAC sampled": "maac_blocks" + C.SAMPLED}
-# the paper's colours
+ENTRIES = [C.Entry("DDSA", "ddsa"), C.Entry("CPFA", "cpfa_blocks"), *C.maac_entries("maac_blocks")]
+# the paper's colours (DDSA pink, CPFA blue, MAAC green)
 COLORS = {"DDSA": "tab:pink", "CPFA": "tab:blue", "MAAC": "tab:green", "MAAC sampled": "yellowgreen"}
 PAPER_FEWER = {"DDSA": 43.9, "CPFA": 50.93}
+MAAC_ROW = "MAAC, best on validation"  # the row the paper's comparison is made for
 
 
 def run(episodes: int = C.EPISODES) -> str:
-    res = {label: C.evaluate(name, C.BLOCKS_ID, episodes) for label, name in MODELS.items() if C.available(name)}
+    res = {e.label: r for e in ENTRIES if (r := C.results(e, C.BLOCKS_ID, episodes))}
     rows, lines = [], [C.seeds_line(episodes), "", "| controller | agent-block collisions | collected | "
                        "agent-agent collisions |", "|---|---:|---:|---:|"]
+    metrics = {"block_collisions": lambda r: r.block_collisions, "collected": lambda r: r.collected,
+               "agent_collisions": lambda r: r.agent_collisions}
     for label, r in res.items():
-        m, h = C.mean_ci(r.block_collisions)
-        rows.append(dict(controller=label, block_collisions_mean=round(m, 2), block_collisions_ci95=round(h, 2),
-                         collected_mean=round(r.collected.mean(), 2),
-                         agent_collisions_mean=round(r.agent_collisions.mean(), 2)))
-        lines.append(f"| {label} | {C.pm(r.block_collisions)} | {C.pm(r.collected)} | {C.pm(r.agent_collisions)} |")
-    if "MAAC" in res:
-        maac = res["MAAC"].block_collisions.mean()
+        row = dict(controller=label, seeds=len(r))
+        for key, metric in metrics.items():
+            m, h, row["ci_over"] = C.stat(r, metric)
+            row[f"{key}_mean"], row[f"{key}_ci95"] = round(m, 2), round(h, 2)
+        rows.append(row)
+        lines.append(f"| {label} | " + " | ".join(C.pm_stat(r, metric) for metric in metrics.values()) + " |")
+    maac_row = MAAC_ROW if MAAC_ROW in res else "MAAC, last" if "MAAC, last" in res else None
+    if maac_row is not None:
+        maac = C.stat(res[maac_row], metrics["block_collisions"])[0]
         for other, paper in PAPER_FEWER.items():
             if other in res:
-                base = res[other].block_collisions.mean()
+                base = C.stat(res[other], metrics["block_collisions"])[0]
                 fewer = 100 * (base - maac) / base if base else float("nan")
                 word = "fewer" if fewer >= 0 else "more"
-                lines.append(f"\nMAAC has {abs(fewer):.1f} % {word} block collisions than {other} "
+                lines.append(f"\n{maac_row} has {abs(fewer):.1f} % {word} block collisions than {other} "
                              f"(paper: {paper} % fewer).")
     C.write_csv(C.RESULTS / "fig8.csv", rows)
     lines += ["", "A block collision is counted once per contact, however many steps it lasts (the paper's rule)."]
-    lines += C.missing_note(list(MODELS.values())) + C.provenance(list(MODELS.values()))
+    names = [n for e in ENTRIES for n in C.entry_runs(e)]
+    lines += C.seeds_note(ENTRIES) + C.missing_note([e.name for e in ENTRIES]) + C.provenance(names)
     text = C.write_md(C.RESULTS / "fig8.md", "Experiment 4 (Fig. 8): agent-block collisions", lines)
     plt = C.figure()
-    fig, ax = plt.subplots(figsize=(5, 4))
+    fig, ax = plt.subplots(figsize=(7, 4))
     labels = list(res)
-    ax.bar(labels, [res[k].block_collisions.mean() for k in labels],
-           yerr=[C.mean_ci(res[k].block_collisions)[1] for k in labels], capsize=4,
-           color=[COLORS[k] for k in labels])
+    stats = [C.stat(res[k], metrics["block_collisions"]) for k in labels]
+    bars = ax.bar([k.replace(", ", "\n") for k in labels], [s[0] for s in stats], yerr=[s[1] for s in stats],
+                  capsize=4, color=[COLORS[k.split(",")[0]] for k in labels])
+    for bar, k in zip(bars, labels):
+        if k.endswith(", last"):  # MAAC's last models hatched
+            bar.set_hatch("//")
     C.save_figure(fig, ax, "fig8", "agent-block collisions per 1000-step episode", "Random resources + 12 blocks")
     return text
 

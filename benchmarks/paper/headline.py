@@ -2,11 +2,12 @@
 
     python benchmarks/paper/headline.py      # after the experiments (reproduce.py runs it last)
 
-MAAC's rows are measured here: every committed training seed of maac_semi (maac_semi, maac_semi_s1, ...), each by
-its best checkpoint on the validation worlds and by its last, from the runs' committed policy snapshots
+MAAC's rows are measured here, with the experiments' own evaluations (common.results: reproduce.py evaluates each
+model once): every committed training seed of maac_semi (maac_semi, maac_semi_s1, ...), each by its best
+checkpoint on the validation worlds and by its last, from the runs' committed policy snapshots
 (benchmarks/paper/models/<run>/<transitions>.pt), acting by argmax and sampled, on the test worlds of the three
-layouts; a cell is the mean over the seeds with a 95 % CI over the seeds' means. CPFA's and DDSA's rows come from the
-experiments' CSVs in benchmarks/results/paper/ (Table II, Fig. 6, Fig. 8). Writes headline.{md,csv};
+layouts; a cell is the mean over the seeds with a 95 % CI over the seeds' means. CPFA's and DDSA's rows come from
+the experiments' CSVs in benchmarks/results/paper/ (Table II, Fig. 6, Fig. 8). Writes headline.{md,csv};
 tests/test_results_docs.py checks that the README quotes it.
 """
 
@@ -19,7 +20,7 @@ from benchmarks.paper import common as C
 CONTROLLERS = ("CPFA", "DDSA")  # from the experiments' CSVs; MAAC's rows are measured here, over its training seeds
 MAAC_GROUP = "maac_semi"  # MAAC trained on semi-clustered, with its seed runs maac_semi_s1, maac_semi_s2
 PAPER = {"MAAC": "133.58 (+9.1 % / -11.3 %)", "CPFA": "73.89 (-21.9 % / -30.7 %)"}
-WHICH = {"best": "best on validation", "last": "last"}
+WHICH = C.WHICH
 
 
 def read(name: str) -> list[dict]:
@@ -40,22 +41,18 @@ def cell(rows: list[dict], key: str, digits: int = 1, **match) -> str:
 def maac_rows(episodes: int) -> list[dict]:
     """MAAC's best-on-validation and last models of every committed training seed, by argmax and sampled, on the
     three layouts' test worlds: one row per (selection, mode) with the mean ± 95 % CI over the seeds."""
-    seeds = C.seed_runs(MAAC_GROUP)
     rows = []
-    for mode, deterministic in (("argmax", True), ("sampled", False)):
-        for which in C.SELECTIONS:
-            res = {layout: [C.evaluate_selected(n, which, env, episodes, deterministic) for n in seeds]
-                   for layout, env in C.LAYOUT_IDS.items()}
-            got = [n for n, r in zip(seeds, res["semi-clustered"]) if r is not None]
-            row = dict(mode=mode, selection=which, runs=" ".join(got), seeds=len(got),
-                       marks=" ".join(str(C.selected_mark(n, which)) for n in got))
-            if got:
-                for layout in C.LAYOUT_IDS:
-                    m, h, over = C.over_seeds([r.collected_at[:, -1] for r in res[layout] if r is not None])
-                    row[f"{layout}_mean"], row[f"{layout}_ci95"], row["ci_over"] = round(m, 2), round(h, 2), over
-                row["agent_collisions_mean"] = round(C.over_seeds(
-                    [r.agent_collisions for r in res["semi-clustered"] if r is not None])[0], 2)
-            rows.append(row)
+    for e in sorted(C.maac_entries(MAAC_GROUP), key=lambda e: not e.deterministic):  # argmax rows first
+        got = list(C.results_by_run(e, C.LAYOUT_IDS["semi-clustered"], episodes))
+        row = dict(mode="argmax" if e.deterministic else "sampled", selection=e.which, runs=" ".join(got),
+                   seeds=len(got), marks=" ".join(str(C.selected_mark(n, e.which)) for n in got))
+        if got:
+            for layout, env in C.LAYOUT_IDS.items():
+                m, h, over = C.stat(C.results(e, env, episodes), lambda r: r.collected_at[:, -1])
+                row[f"{layout}_mean"], row[f"{layout}_ci95"], row["ci_over"] = round(m, 2), round(h, 2), over
+            row["agent_collisions_mean"] = round(C.stat(C.results(e, C.LAYOUT_IDS["semi-clustered"], episodes),
+                                                        lambda r: r.agent_collisions)[0], 2)
+        rows.append(row)
     return rows
 
 
@@ -78,7 +75,7 @@ def table(episodes: int) -> tuple[list[str], list[dict]]:
              "collisions, semi-clustered | block collisions, blocks world |", "|---|---:|---:|---:|---:|"]
     maac = maac_rows(episodes)
     for row in maac:
-        label = "MAAC sampled" if row["mode"] == "sampled" else "MAAC"
+        label = f"MAAC{' sampled' if row['mode'] == 'sampled' else ''}, {WHICH[row['selection']]}"
         lines.append(maac_line(row, cell(f8, "block_collisions_mean", controller=label)))
     f6 = read("fig6")
     for k in CONTROLLERS:

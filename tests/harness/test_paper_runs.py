@@ -352,12 +352,11 @@ def test_start_from_refuses_a_run_that_differs(tmp_path, seed, world, why):
     assert not C.run_dir(run).exists()
 
 
-def test_headline_gives_maac_over_its_training_seeds(tmp_path, monkeypatch):
-    """Two committed seeds of maac_semi, each with its validation scores and snapshots: the headline's MAAC rows are
-    the mean over the seeds of each seed's best-on-validation (or last) model, with the CI over the seeds."""
+@pytest.fixture
+def two_seeds(tmp_path, monkeypatch):
+    """Two committed seeds of maac_semi (maac_semi, maac_semi_s1), each with its validation scores and two policy
+    snapshots (from the committed grid snapshots), in a models folder of their own; 100-step test episodes."""
     import shutil
-
-    from benchmarks.paper import headline as H
 
     monkeypatch.setattr(C, "MODELS", tmp_path)
     monkeypatch.setattr(C, "MAX_STEPS", 100)  # short test episodes: the same selection and arithmetic
@@ -372,6 +371,15 @@ def test_headline_gives_maac_over_its_training_seeds(tmp_path, monkeypatch):
         validation = [{"transitions": m, "collected": 50.0 + (m == min(marks)) * 10, "collected_ci95": 1.0}
                       for m in sorted(marks)]
         (tmp_path / f"{name}.json").write_text(json.dumps({"validation": validation}))
+    return tmp_path
+
+
+def test_headline_gives_maac_over_its_training_seeds(two_seeds):
+    """The headline's MAAC rows are the mean over the seeds of each seed's best-on-validation (or last) model, with
+    the CI over the seeds."""
+    from benchmarks.paper import headline as H
+
+    tmp_path = two_seeds
     rows = {(r["mode"], r["selection"]): r for r in H.maac_rows(1)}
     best = rows[("argmax", "best")]
     assert best["runs"] == "maac_semi maac_semi_s1" and best["marks"] == "900000 700000"
@@ -381,3 +389,29 @@ def test_headline_gives_maac_over_its_training_seeds(tmp_path, monkeypatch):
     m, h = C.mean_ci(per_seed)
     assert best["ci_over"] == "seeds" and best["semi-clustered_mean"] == round(m, 2)
     assert best["semi-clustered_ci95"] == round(h, 2)
+
+
+def test_experiments_give_maac_over_its_seeds_with_both_selections(two_seeds, monkeypatch):
+    """Fig. 5 and Table II give MAAC's four rows (best on validation and last, argmax and sampled) over its seeds,
+    from the same evaluations as the headline's."""
+    import csv
+
+    from benchmarks.paper import fig5_foraging, headline as H, table2_robustness
+
+    monkeypatch.setattr(C, "RESULTS", two_seeds / "results")
+    fig5_foraging.run(1)
+    table2_robustness.run(1)
+    with open(two_seeds / "results" / "fig5.csv", newline="") as f:
+        fig5 = {r["controller"]: r for r in csv.DictReader(f)}
+    with open(two_seeds / "results" / "table2.csv", newline="") as f:
+        table2 = {r["controller"]: r for r in csv.DictReader(f) if r["distribution"] == "semi-clustered"}
+    assert set(fig5) == set(table2) == {"MAAC, best on validation", "MAAC, last", "MAAC sampled, best on validation",
+                                        "MAAC sampled, last"}  # CPFA and DDSA are not in this models folder
+    head = {(r["mode"], r["selection"]): r for r in H.maac_rows(1)}
+    for (mode, which), row in head.items():
+        label = f"MAAC{' sampled' if mode == 'sampled' else ''}, {C.WHICH[which]}"
+        assert float(fig5[label]["collected_mean"]) == float(table2[label]["collected_mean"]) == \
+            row["semi-clustered_mean"]
+        assert fig5[label]["seeds"] == "2" and fig5[label]["ci_over"] == "seeds"
+    md = (two_seeds / "results" / "fig5.md").read_text()
+    assert "`maac_semi` at 900,000, `maac_semi_s1` at 700,000" in md
