@@ -26,7 +26,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
 
     for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n48_spu200_mid n48_spu200_recruit n96_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
-    for n in n48 n48_anneal n48_site n48_mid n48_spu50 n48_len200_spu200; do
+    for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_len200_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n48_buffer_1_5M --skip-evaluation  # on from n48's 1M (start)
     python benchmarks/paper/ablations.py --grid-only
@@ -138,6 +138,10 @@ ABLATIONS = {
                                     "replay buffer (grown from n48's, nothing overwritten): maac_semi goes on from "
                                     "the same checkpoint with the paper's 1M buffer", "n_resources:48",
                                     params=("buffer_size:1500000",)), budget=1_500_000, start="n48"),
+    # beyond the paper (issue 15 item 3): a resource count drawn per training episode, at the lead's update rate
+    "n24to256": grid("a resource count drawn per training episode, uniformly from 24 to 256 (world option "
+                     "n_resources_min; each episode's layout is the one its count's world has), 4 rounds per 100 "
+                     "transitions (n48's rate)", "n_resources:256", "n_resources_min:24", params=()),
     "n48_len200_spu200": grid("48 training resources, 200-step training episodes (the paper code's 48-resource run), "
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }

@@ -53,6 +53,8 @@ class ForagingConfig:
     metrics_interval: int = 100  # paper Fig. 5 reports collected every 100 steps
     mid_episode_starts: float = 0.0  # beyond the paper (training): the chance that an episode starts mid-episode
     mid_episode_max_taken: float = 0.75  # such a start has up to this fraction taken, the nearest to the nest first
+    n_resources_min: int = 0  # beyond the paper (training): > 0 draws each episode's resource count from
+    # [n_resources_min, n_resources], its layout made for that count (the other slots start empty)
     # --- physics (MPE, in metres) -----------------------------------------------------------------------
     dt_s: float = 0.1  # MPE
     damping: float = 0.25  # MPE: v <- (1 - damping) v + a dt
@@ -133,6 +135,12 @@ class ForagingConfig:
         if not 0 <= self.mid_episode_max_taken < 1:
             _fail("mid_episode_max_taken", self.mid_episode_max_taken,
                   "must be in [0, 1) (a fraction of the resources)")
+        if self.n_resources_min and not 1 <= self.n_resources_min <= self.n_resources:
+            _fail("n_resources_min", self.n_resources_min,
+                  f"must be 0 (off) or in [1, n_resources={self.n_resources}]: the fewest resources an episode draws")
+        if self.n_resources_min and self.mid_episode_starts > 0:
+            _fail("n_resources_min", self.n_resources_min, "cannot be combined with mid_episode_starts (each takes "
+                  "resources off the ground at reset); use one of them")
         if not 0 <= self.damping < 1:
             _fail("damping", self.damping, "must be in [0, 1)")
         if self.n_agents > 64:

@@ -15,8 +15,8 @@ The rules, in the order one step applies them (all positions in metres, velociti
 5. contacts on the new positions: C_i = agents and blocks agent i overlaps; a pair that stays in contact
    over consecutive steps is one collision;
 6. the observation (observation.py) and the reward (paper eq. 5 and 6) on the new state;
-7. counters and checkpoints; ``terminated`` when every resource is collected (or was taken before a mid-episode
-   start), ``truncated`` at ``max_steps``.
+7. counters and checkpoints; ``terminated`` when every resource is collected (or was off the ground at the start:
+   taken before a mid-episode start, or a slot past a drawn count), ``truncated`` at ``max_steps``.
 
 The core never resets a world by itself: the views do, so each owns its seeding and autoreset.
 """
@@ -31,7 +31,7 @@ import numpy as np
 
 from . import _kernels as K
 from .config import ForagingConfig
-from .layouts import generate_layouts, mid_episode_starts, start_positions
+from .layouts import drawn_layouts, mid_episode_starts, start_positions
 from .observation import ObservationLayout
 
 N_ACTIONS = 5  # no-op, +x, -x, +y, -y
@@ -164,12 +164,13 @@ def team_map_size(config: ForagingConfig) -> int:
 
 def reset_worlds(config: ForagingConfig, state: WorldState, layout_seeds, idx=None) -> None:
     """Reset worlds ``idx`` (all when None) in place to fresh layouts drawn from ``layout_seeds`` (one each).
-    With ``mid_episode_starts`` some start as if in the middle of a long episode (layouts.mid_episode_starts)."""
+    With ``mid_episode_starts`` some start as if in the middle of a long episode (layouts.mid_episode_starts);
+    with ``n_resources_min`` each draws its resource count (layouts.drawn_layouts)."""
     idx = np.arange(state.n_worlds) if idx is None else np.asarray(idx, dtype=np.int64).reshape(-1)
     seeds = np.asarray(layout_seeds, dtype=np.uint64).reshape(-1)
     if seeds.size != idx.size:
         raise ValueError(f"layout_seeds has {seeds.size} entries for {idx.size} worlds")
-    res, blocks = generate_layouts(config, seeds)
+    res, blocks, counts = drawn_layouts(config, seeds)
     state.pos[idx] = start_positions(config)
     state.vel[idx] = 0.0
     state.held[idx] = -1
@@ -180,6 +181,9 @@ def reset_worlds(config: ForagingConfig, state: WorldState, layout_seeds, idx=No
     state.reports[idx] = 0.0
     state.visited[idx] = 0
     state.counters[idx] = 0
+    if config.n_resources_min > 0:  # a drawn count: the slots past it start empty, as taken resources do
+        state.res_status[idx] = np.where(np.arange(config.n_resources)[None] >= counts[:, None], 2, 0)
+        state.counters[idx, COUNTERS.index("taken_at_start")] = config.n_resources - counts
     if config.mid_episode_starts > 0:
         chosen, taken, pos = mid_episode_starts(config, seeds, res, blocks)
         for w, world in enumerate(idx):

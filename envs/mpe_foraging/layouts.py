@@ -58,6 +58,34 @@ def _cached_plan(layout: str, n_resources: int) -> np.ndarray:
 
 
 _MID_EPISODE_STREAM = 0x6D696465  # the mid-episode draw's own stream of a layout seed (never the layout's)
+_RESOURCE_COUNT_STREAM = 0x6E726573  # the resource count's own stream of a layout seed
+
+
+def resource_counts(config: ForagingConfig, seeds) -> np.ndarray:
+    """(W,) int64: each world's resource count. ``n_resources``, unless ``n_resources_min`` > 0: then drawn
+    uniformly from [n_resources_min, n_resources], a function of the layout seed alone (its own stream)."""
+    seeds = np.asarray(seeds, dtype=np.uint64).reshape(-1)
+    if config.n_resources_min <= 0:
+        return np.full(seeds.size, config.n_resources, np.int64)
+    return np.array([np.random.default_rng(np.random.SeedSequence([int(s), _RESOURCE_COUNT_STREAM])).integers(
+        config.n_resources_min, config.n_resources + 1) for s in seeds], dtype=np.int64)
+
+
+def drawn_layouts(config: ForagingConfig, seeds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``generate_layouts`` with each world's resource count (``resource_counts``): (resources, blocks, counts).
+    A world of k < n_resources resources has the layout made for k (its pile plan, e.g. 48's for 48) in its first
+    k slots and SENTINEL-far positions in the rest; its blocks are those of the full layout (placed first, from
+    the same stream, so the same)."""
+    from ._kernels import SENTINEL
+
+    seeds = np.asarray(seeds, dtype=np.uint64).reshape(-1)
+    res, blocks = generate_layouts(config, seeds)
+    counts = resource_counts(config, seeds)
+    for k in np.unique(counts[counts < config.n_resources]):
+        rows = np.flatnonzero(counts == k)
+        res[rows] = SENTINEL
+        res[rows, :k] = generate_layouts(config.replace(n_resources=int(k), n_resources_min=0), seeds[rows])[0]
+    return res, blocks, counts
 
 
 def mid_episode_starts(config: ForagingConfig, seeds, res: np.ndarray, blocks: np.ndarray

@@ -28,6 +28,7 @@ BAD = {
     "metrics_interval": 0,
     "mid_episode_starts": 1.5,
     "mid_episode_max_taken": 1.0,
+    "n_resources_min": 300,
     "dt_s": 0.0,
     "damping": 1.0,
     "agent_mass_kg": 0.0,
@@ -106,3 +107,9 @@ def test_blocks_leave_a_passage_to_the_walls():
     with pytest.raises(ConfigError, match="block_region_half_m=4.5.*two-agent passage"):
         make_config(n_blocks=12, block_region_half_m=4.5)
     make_config(n_blocks=0, block_region_half_m=4.5)  # irrelevant without blocks
+
+
+def test_a_drawn_resource_count_and_mid_episode_starts_are_not_combined():
+    with pytest.raises(ConfigError, match="n_resources_min.*mid_episode_starts"):
+        make_config(n_resources_min=24, mid_episode_starts=0.5)
+    assert make_config(n_resources=48, n_resources_min=48).n_resources_min == 48

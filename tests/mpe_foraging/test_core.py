@@ -197,6 +197,36 @@ def test_mid_episode_starts_take_the_resources_nearest_the_nest_and_scatter_the_
     assert 10 < ring.sum() < 54 and np.all(some.state.counter("taken_at_start")[ring] == 0)
 
 
+def test_a_drawn_resource_count_lays_out_that_many_and_leaves_the_other_slots_empty():
+    # 12 worlds of up to 96 resources, each episode drawing its count from [24, 96]
+    from mpe_foraging.layouts import generate_layouts, resource_counts
+
+    cfg = make_config(n_resources=96, n_resources_min=24, max_steps=100)
+    seeds = np.arange(12) + 70
+    w = ForagingWorld(cfg, 12)
+    w.reset(seeds)
+    s = w.state
+    counts = resource_counts(cfg, seeds)
+    assert np.all((24 <= counts) & (counts <= 96)) and len(set(counts.tolist())) > 6
+    np.testing.assert_array_equal(s.counter("taken_at_start"), 96 - counts)  # the episode ends when k are collected
+    for b, (seed, k) in enumerate(zip(seeds, counts)):
+        # the first k slots: the layout made for k resources (its own pile plan), as a k-resource world has it
+        alone = generate_layouts(make_config(n_resources=int(k), max_steps=100), [seed])[0][0]
+        np.testing.assert_array_equal(s.res_pos[b, :k], alone)
+        assert np.all(s.res_status[b, :k] == 0) and np.all(s.res_status[b, k:] == 2)
+        assert np.all(s.res_pos[b, k:] == 1.0e4)
+    # a function of the layout seed alone; off by default (every world has n_resources)
+    again = ForagingWorld(cfg, 12)
+    again.reset(seeds)
+    np.testing.assert_array_equal(again.state.res_pos, s.res_pos)
+    assert make_config().n_resources_min == 0
+    np.testing.assert_array_equal(resource_counts(make_config(n_resources=96), seeds), 96)
+    # the kernels and the numpy reference agree on such a world (sensing skips the empty slots)
+    picks, _ = _compare(make_config(layout="semi_clustered", n_resources=64, n_resources_min=8, arena_half_size_m=2.4,
+                                    nest_radius_m=0.3, max_steps=60, metrics_interval=20), worlds=8, steps=80)
+    assert picks > 0
+
+
 def test_a_mid_episode_start_ends_when_what_was_left_is_collected():
     # 3 resources; the two nearest the nest were taken before the start, so one deposit ends the episode
     w = scene([[0.7, 0.0]], resources=[[3.0, 3.0], [0.9, 0.9], [1.0, -1.0]], held=None)
