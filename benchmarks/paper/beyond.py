@@ -42,6 +42,8 @@ PRESETS = [
     Preset("+ site memory, reference rate", "n48_site", "n48 plus site memory (world option site_memory)"),
     Preset("+ mid-episode starts, reference rate", "n48_mid", "n48 plus mid-episode starts in training (world option "
            "mid_episode_starts 0.5)"),
+    Preset("+ drawn resource count, reference rate", "n24to256", "a resource count drawn per training episode from "
+           "24 to 256 (world option n_resources_min) instead of 48, at n48's rate"),
     Preset("+ site memory", "n48_spu200_site", "the centre plus site memory (world option site_memory)"),
     Preset("+ team map", "n48_spu200_team", "the centre plus the team map (world option team_map)"),
     Preset("+ annealed entropy", "n48_spu200_anneal", "the centre with alpha annealed from 0.01 to 0.001 over the "
