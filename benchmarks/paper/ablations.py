@@ -35,6 +35,10 @@ A row with ``start`` goes on from that row's finished run (common.start_from: it
 ``-params`` written into the copy's config.yml, so ``n48_buffer_1_5M`` resumes n48's 1M checkpoint with a larger
 replay buffer, grown from n48's); the table takes its first checkpoints' rows from that row's.
 
+The same rows as trials of an optuna study, so that the queue spreads over machines that share one database
+(and runs/): ``--study STORAGE [--train ROW ...]`` (benchmarks/paper/grid_study.py); on one machine it runs them
+one after another, as the loop above does.
+
 Then training seeds 1 and 2 of the rows that lead (``<row>_s1``, ``<row>_s2``: n48, n48_spu200,
 n48_spu200_site and n48_spu200_anneal so far); the table adds each group's mean over its seeds, with a 95 % CI
 over the seeds.
@@ -158,6 +162,19 @@ def ablation_run(name: str) -> C.Run:
     a = ABLATIONS[name]
     return C.Run(name, "maac", ENV, a.note, seed=a.seed, env_kwargs=a.env_kwargs, params=a.params, budget=a.budget,
                  folder=str(C.RUNS_REL / "ablations" / name))
+
+
+def train_row(name: str, heartbeat=None) -> float | None:
+    """Train (or resume) one row with the documented command, first beginning it from its ``start`` row if it goes
+    on from one; returns its best validation score (None if it has none: not a MAAC run)."""
+    run, start = ablation_run(name), ABLATIONS[name].start
+    if start is not None and not C.run_dir(run).exists():
+        C.start_from(run, ablation_run(start))
+    cmd = C.train_command(run)
+    if cmd:
+        C.run_training(cmd, heartbeat)
+    scores = C.validation_rows(C.run_dir(run))
+    return max(r["collected"] for r in scores) if scores else None
 
 
 def at_budget(run: C.Run, budget: int) -> Path | None:
@@ -403,16 +420,23 @@ def main() -> None:
     p.add_argument("--skip-evaluation", action="store_true", help="train only (a queue of runs evaluates once, after)")
     p.add_argument("--grid-only", action="store_true", help="only the training-world grid's table")
     p.add_argument("--remeasure", action="store_true", help="measure again the grid checkpoints that have rows")
+    p.add_argument("--study", metavar="STORAGE", help="train the --train rows (default: every grid row) as trials of "
+                   "an optuna study in STORAGE (a journal file or an RDB URL): every worker given the same storage "
+                   "takes the next row no other holds (benchmarks/paper/grid_study.py)")
+    p.add_argument("--study-name", default="maac_grid", help="the study's name in STORAGE (default: maac_grid)")
     args = p.parse_args()
     for name in args.train:
         if name not in ABLATIONS:
             raise SystemExit(f"ablations.py: error: unknown ablation {name!r}; valid: {', '.join(ABLATIONS)}")
-        run, start = ablation_run(name), ABLATIONS[name].start
-        if start is not None and not C.run_dir(run).exists():
-            C.start_from(run, ablation_run(start))
-        cmd = C.train_command(run)
-        if cmd:
-            C.run_training(cmd)
+    if args.study is not None:
+        from benchmarks.paper import grid_study
+
+        grid_rows_all = [n for n, a in ABLATIONS.items() if a.grid]
+        rows = args.train or grid_rows_all
+        grid_study.work(args.study, rows, train_row, study_name=args.study_name, choices=grid_rows_all)
+    else:
+        for name in args.train:
+            train_row(name)
     if args.skip_evaluation:
         return
     print(grid_report(args.episodes, args.remeasure))

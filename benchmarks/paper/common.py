@@ -241,11 +241,18 @@ def train_command(run: Run) -> list[str]:
         (["-params", *run.params] if run.params else [])
 
 
-def run_training(cmd: list[str]) -> None:
+def run_training(cmd: list[str], heartbeat=None, every_s: float = 60.0) -> None:
     """Run a training command from the repository root; a run stopped by a signal (exit 130/143: it saved a
-    checkpoint) or a failure ends this script with the same code and one line, not a traceback."""
+    checkpoint) or a failure ends this script with the same code and one line, not a traceback. ``heartbeat``
+    (optional) is called every ``every_s`` seconds while it runs (a grid study's worker says it is alive)."""
     print("$ python", " ".join(cmd[1:]), flush=True)
-    code = subprocess.run(cmd, cwd=ROOT).returncode
+    proc = subprocess.Popen(cmd, cwd=ROOT)
+    while True:
+        try:
+            code = proc.wait(timeout=every_s if heartbeat is not None else None)
+            break
+        except subprocess.TimeoutExpired:
+            heartbeat()
     if code in (130, 143):
         raise SystemExit(f"training stopped by a signal (exit {code}) after saving a checkpoint; run this script "
                          "again to resume it")

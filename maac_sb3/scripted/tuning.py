@@ -93,7 +93,8 @@ def _with_installed_postgres_driver(url: str) -> str:
     return url
 
 
-def _create_study(storage, name: str, sampler, retries: int = 6) -> optuna.Study:
+def create_study(storage, name: str, sampler, retries: int = 6) -> optuna.Study:
+    """Create or join the maximising study ``name`` in ``storage`` (workers creating it at once retry)."""
     import sqlalchemy.exc
 
     for attempt in range(retries):
@@ -207,7 +208,7 @@ def tune(model: CPFA, n_trials: int, tb_log_name: str = "CPFA", stale_after_s: f
     storage = open_storage(model.storage)
     sampler = NSGAIISampler(population_size=ga.population_size, crossover=UniformCrossover(ga.swapping_prob),
                             crossover_prob=ga.crossover_prob, mutation_prob=ga.mutation_prob, seed=model.seed)
-    study = _create_study(storage, model.study_name, sampler)
+    study = create_study(storage, model.study_name, sampler)
     if "episode_seed" not in study.user_attrs:
         seed = model.seed if model.seed is not None else int(np.random.SeedSequence().generate_state(1)[0])
         study.set_user_attr("episode_seed", int(seed))

@@ -415,3 +415,51 @@ def test_experiments_give_maac_over_its_seeds_with_both_selections(two_seeds, mo
         assert fig5[label]["seeds"] == "2" and fig5[label]["ci_over"] == "seeds"
     md = (two_seeds / "results" / "fig5.md").read_text()
     assert "`maac_semi` at 900,000, `maac_semi_s1` at 700,000" in md
+
+
+def test_grid_study_workers_take_the_rows_no_trial_holds(tmp_path):
+    """The grid as an optuna study: a worker trains every row no trial holds, skips one a live worker elsewhere is
+    training, and runs again a row whose worker died (its process gone on this host, or its heartbeat stale)."""
+    import os
+    import subprocess
+    import time
+
+    import optuna
+    from optuna.distributions import CategoricalDistribution
+
+    from benchmarks.paper import grid_study as G
+    from maac_sb3.scripted.tuning import HEARTBEAT_ATTR, WORKER_ATTR, open_storage
+
+    storage = str(tmp_path / "grid.journal")
+    rows = ["a", "b", "c", "d", "e"]
+    study = optuna.create_study(storage=open_storage(storage), study_name=G.STUDY_NAME, direction="maximize",
+                                load_if_exists=True)
+    dist = {G.ROW: CategoricalDistribution(rows)}
+
+    def running(row: str, worker: dict, beat: float) -> None:
+        study.enqueue_trial({G.ROW: row})
+        t = study.ask(dist)
+        t.set_user_attr(WORKER_ATTR, worker)
+        t.set_user_attr(HEARTBEAT_ATTR, beat)
+
+    study.enqueue_trial({G.ROW: "a"})
+    study.tell(study.ask(dist), 1.0)  # "a" is finished already
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    running("b", {"host": "elsewhere", "pid": 1, "id": "x"}, time.time())  # alive on another machine
+    running("c", {"host": "elsewhere", "pid": 1, "id": "y"}, time.time() - 3600)  # its heartbeat is an hour old
+    running("d", {"host": os.uname().nodename, "pid": dead.pid, "id": "z"}, time.time())  # its process is gone
+    beats = []
+
+    def train(row, heartbeat):
+        heartbeat()
+        beats.append(row)
+        return {"c": 3.0, "d": 4.0, "e": 5.0}[row]
+
+    trained = G.work(storage, rows, train, stale_after_s=600)
+    assert trained == beats == ["c", "d", "e"]
+    by_row = {}
+    for t in study.get_trials(deepcopy=False):
+        by_row.setdefault(G.trial_row(t), []).append(t.state.name)
+    assert by_row["b"] == ["RUNNING"] and by_row["c"] == ["FAIL", "COMPLETE"] and by_row["e"] == ["COMPLETE"]
+    assert G.work(storage, rows, train) == []  # nothing left for a second worker
