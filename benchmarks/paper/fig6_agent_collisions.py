@@ -50,7 +50,9 @@ def run(episodes: int = C.EPISODES) -> str:
         cells = []
         for label in LABELS:
             r = res.get((label, layout))
-            cells.append(C.pm_stat(r, collisions) if r is not None else "not trained")
+            missing = "no validation record" if label.startswith("MAAC") and C.available(MAAC[layout]) else \
+                "not trained"  # a run published before validation has no best on validation
+            cells.append(C.pm_stat(r, collisions) if r is not None else missing)
             if r is not None:
                 m, h, over = C.stat(r, collisions)
                 rows.append(dict(controller=label, distribution=layout, agent_collisions_mean=round(m, 2),
