@@ -156,6 +156,10 @@ for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal"):
                                                  f"{_seed}", seed=_seed)
 
 
+_ORDER = list(ABLATIONS)
+assert all(a.start is None or _ORDER.index(a.start) < _ORDER.index(n) for n, a in ABLATIONS.items()), \
+    "a row that goes on from another comes after it (grid_rows takes that row's rows first)"
+
 seed_group = C.seed_group  # the row a seed row repeats: n48_spu200_s2 -> n48_spu200
 
 def ablation_run(name: str) -> C.Run:
@@ -175,6 +179,13 @@ def train_row(name: str, heartbeat=None) -> float | None:
         C.run_training(cmd, heartbeat)
     scores = C.validation_rows(C.run_dir(run))
     return max(r["collected"] for r in scores) if scores else None
+
+
+def ready(name: str) -> bool:
+    """Whether a row can start now: it does not go on from another row, or that row has finished (or it began
+    already)."""
+    start = ABLATIONS[name].start
+    return start is None or C.run_dir(ablation_run(name)).exists() or C.finished(ablation_run(start))
 
 
 def at_budget(run: C.Run, budget: int) -> Path | None:
@@ -431,9 +442,8 @@ def main() -> None:
     if args.study is not None:
         from benchmarks.paper import grid_study
 
-        grid_rows_all = [n for n, a in ABLATIONS.items() if a.grid]
-        rows = args.train or grid_rows_all
-        grid_study.work(args.study, rows, train_row, study_name=args.study_name, choices=grid_rows_all)
+        rows = args.train or [n for n, a in ABLATIONS.items() if a.grid]
+        grid_study.work(args.study, rows, train_row, study_name=args.study_name, ready=ready)
     else:
         for name in args.train:
             train_row(name)

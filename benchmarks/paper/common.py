@@ -14,6 +14,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -158,8 +159,8 @@ def start_from(run: Run, source: Run) -> None:
     transitions. Refused unless both are the same algorithm, env id, training seed and world (every field) with the
     same hyperparameters but for the budget, how experience is stored, and what ``run``'s own ``-params`` change
     (a grid row that goes on from another with one change, e.g. a larger replay buffer): those are written into
-    the copied config.yml, which the resumed segments train with, and the manifest's ``started_from`` says from
-    what and with which values changed. The manifest keeps the source's first segment and its command, so the
+    the copied config.yml, which the resumed segments train with, and then the manifest's ``started_from`` says
+    from what and with which values changed. The manifest keeps the source's first segment and its command, so the
     record says where the run began."""
     import dataclasses
 
@@ -176,7 +177,12 @@ def start_from(run: Run, source: Run) -> None:
 
     with open(src / run.env / "config.yml") as f:
         saved = dict(yaml.load(f, Loader=yaml.UnsafeLoader))  # the zoo's own record of the hyperparameters used
+    from maac_sb3.harness.experiment import ZOO_KEYS, constructor_arguments
+
     changed = parse_env_kwargs(list(run.params))  # the same key:value syntax as -params
+    unknown = sorted(set(changed) - ZOO_KEYS - constructor_arguments(run.algo))
+    if unknown:  # a resumed run would load a misspelt key without a word
+        raise SystemExit(f"{run.name}: -params {unknown[0]!r} is not a {run.algo} hyperparameter")
     wanted = {**preset(run), **changed}
     ignored = STORAGE_ONLY | {"env_kwargs"} | set(changed)  # the world is compared field by field below
     differ = sorted(k for k in set(saved) | set(wanted) if k not in ignored and saved.get(k) != wanted.get(k))
@@ -204,6 +210,7 @@ def start_from(run: Run, source: Run) -> None:
         with open(config, "w") as f:
             yaml.dump(record, f)
         manifest = json.loads((dst / "manifest.json").read_text())
+        # "timesteps": where the source's run ended (training goes on from its newest checkpoint at or below it)
         manifest["started_from"] = {"run": source.name, "folder": _shown(src), "timesteps": manifest["timesteps"],
                                     "changed": {k: [saved.get(k), v] for k, v in changed.items()}}
         (dst / "manifest.json").write_text(json.dumps(manifest, indent=1))
@@ -247,12 +254,24 @@ def run_training(cmd: list[str], heartbeat=None, every_s: float = 60.0) -> None:
     (optional) is called every ``every_s`` seconds while it runs (a grid study's worker says it is alive)."""
     print("$ python", " ".join(cmd[1:]), flush=True)
     proc = subprocess.Popen(cmd, cwd=ROOT)
-    while True:
-        try:
-            code = proc.wait(timeout=every_s if heartbeat is not None else None)
-            break
-        except subprocess.TimeoutExpired:
-            heartbeat()
+    try:
+        while True:
+            try:
+                code = proc.wait(timeout=every_s if heartbeat is not None else None)
+                break
+            except subprocess.TimeoutExpired:
+                try:
+                    heartbeat()
+                except Exception as err:  # e.g. a database hiccup: the run goes on; a later beat may get through
+                    print(f"heartbeat failed ({type(err).__name__}: {err}); training goes on", flush=True)
+    except KeyboardInterrupt:  # Ctrl-C reached the run too (one process group): let it save its checkpoint
+        proc.wait()
+        raise
+    except BaseException:  # this script is ending otherwise: stop the run the way Ctrl-C does, and wait for it
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            proc.wait()
+        raise
     if code in (130, 143):
         raise SystemExit(f"training stopped by a signal (exit {code}) after saving a checkpoint; run this script "
                          "again to resume it")
@@ -498,8 +517,8 @@ def entry_marks(entry: Entry) -> list[tuple[str, int | None]]:
     """(run, transitions of its selected model) for each seed of a MAAC entry that has one."""
     if entry.which is None:
         return []
-    return [(n, selected_mark(n, entry.which)) for n in seed_runs(entry.name)
-            if selected_mark(n, entry.which) is not None or entry.which == "last"]
+    marks = [(n, selected_mark(n, entry.which)) for n in seed_runs(entry.name)]
+    return [(n, m) for n, m in marks if m is not None or entry.which == "last"]
 
 
 def stat(res: list, metric) -> tuple[float, float, str]:
@@ -526,7 +545,7 @@ def seeds_note(entries: list[Entry]) -> list[str]:
         if marks and e.deterministic:
             parts.append(f"{WHICH[e.which]}: " + ", ".join(f"`{n}` at {m:,}" if m else f"`{n}` (its final model)"
                                                            for n, m in marks))
-    runs = sorted({n for e in maac for n in entry_runs(e)}, key=lambda n: (n, RUNS[n].seed))
+    runs = sorted({n for e in maac for n in entry_runs(e)}, key=lambda n: (RUNS[n].seed, n))
     text = (f"MAAC over its committed training seeds ({', '.join(f'`{n}`' for n in runs) or 'none'}): a MAAC cell is "
             "the mean over the seeds with a 95 % CI over the seeds' means (with one seed, over its test episodes); "
             "each seed contributes its model selected on the validation worlds (best on validation) or its last, "

@@ -9,10 +9,12 @@ that no trial holds (COMPLETE, RUNNING or claimed), trains it with the documente
 if it is there), records the best validation score and takes the next, until none is left. So on one machine the
 rows run one after another; on a cluster that shares one database (and one filesystem for runs/, where
 ``ablations.py --grid-only`` reads the checkpoints) each machine trains a different row. Storage as the CPFA
-search takes it (maac_sb3/scripted/tuning.py): a journal file (one machine) or an RDB URL. A killed worker's row
-is run again: its trial is failed when a worker on the same host sees its process gone, or when its heartbeat
-(renewed every minute while it trains) is older than ``stale_after_s``. A row whose training fails fails its
-trial and stops that worker.
+search takes it (maac_sb3/scripted/tuning.py): a journal file (one machine) or an RDB URL. The row is the trial's
+user attribute ``row``, not a parameter, so workers may name different rows and the grid may grow. A killed
+worker's row is run again: its trial is failed when a worker on the same host sees its process gone, or when its
+heartbeat (renewed every minute while it trains) is older than ``stale_after_s``; a worker whose trial was failed
+that way stops its training. A row that goes on from another (``start``) waits until that row has finished. A
+row whose training fails fails its trial and stops that worker.
 """
 
 from __future__ import annotations
@@ -21,19 +23,18 @@ import time
 from typing import Callable
 
 import optuna
-from optuna.distributions import CategoricalDistribution
 from optuna.trial import TrialState
 
 from maac_sb3.scripted.tuning import HEARTBEAT_ATTR, WORKER_ATTR, Worker, create_study, fail_stale_trials, open_storage
 
-ROW = "row"
+ROW = "row"  # the trial's user attribute that names its row (not a parameter: the grid may grow between workers)
 STUDY_NAME = "maac_grid"
 HOLDING = (TrialState.COMPLETE, TrialState.RUNNING, TrialState.WAITING)
 
 
-def trial_row(t: optuna.trial.FrozenTrial) -> str | None:
-    """The row a trial trains: its parameter, or for a claimed (WAITING) trial the row it was enqueued with."""
-    return t.params.get(ROW, t.system_attrs.get("fixed_params", {}).get(ROW))
+def trial_row(t) -> str | None:
+    """The row a trial trains (or, WAITING, was claimed for)."""
+    return t.user_attrs.get(ROW)
 
 
 def held_rows(study: optuna.Study) -> set[str]:
@@ -41,52 +42,74 @@ def held_rows(study: optuna.Study) -> set[str]:
     return {trial_row(t) for t in study.get_trials(deepcopy=False, states=HOLDING)}
 
 
-def claim(study: optuna.Study, rows: list[str], worker: Worker, choices: list[str]) -> tuple[optuna.Trial, str] | None:
-    """A trial for the first of ``rows`` no trial holds (or for a row claimed and not yet taken), labelled with
-    ``worker``; None when every row is held. Two workers that claim the same row at once both get a trial for it:
-    the later one fails its own and looks again."""
+def _fail(study: optuna.Study, trial: optuna.Trial) -> None:
+    try:
+        study.tell(trial, state=TrialState.FAIL)
+    except (RuntimeError, ValueError):  # another worker failed it first (it judged it stale)
+        pass
+
+
+def claim(study: optuna.Study, rows: list[str], worker: Worker, ready: Callable[[str], bool] = lambda row: True
+          ) -> tuple[optuna.Trial, str] | None:
+    """A trial for the first of ``rows`` that no trial holds and is ``ready`` to train (a row that goes on from
+    another waits for it), or for one of ``rows`` claimed and not yet taken (its worker died in between); labelled
+    with ``worker``. None when none is left. Two workers that claim the same row at once both get a trial for it:
+    the later one fails its own and looks again; a trial that is not one of ``rows``' claims is failed (a claim of
+    another worker's rows is put back for it)."""
     while True:
-        free = [r for r in rows if r not in held_rows(study)]
-        waiting = study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
+        held = held_rows(study)
+        free = [r for r in rows if r not in held and ready(r)]
+        waiting = [t for t in study.get_trials(deepcopy=False, states=(TrialState.WAITING,)) if trial_row(t) in rows]
         if not free and not waiting:
             return None
-        if not waiting:
-            study.enqueue_trial({ROW: free[0]})
-        # pops the oldest claim: ours, a rival's, or one whose worker died between claiming and asking
-        trial = study.ask({ROW: CategoricalDistribution(choices)})
+        if free:
+            study.enqueue_trial({}, user_attrs={ROW: free[0]})
+        trial = study.ask()  # pops the oldest claim: ours, a rival's, or one whose worker died before asking
+        row = trial.user_attrs.get(ROW)
+        if row is None or row not in rows:  # a rival took our claim (ask made a fresh trial), or it is theirs
+            _fail(study, trial)
+            if row is not None:
+                study.enqueue_trial({}, user_attrs={ROW: row})
+            continue
         trial.set_user_attr(WORKER_ATTR, worker.as_attr())
         trial.set_user_attr(HEARTBEAT_ATTR, time.time())
-        row = trial.params[ROW]
         rivals = [t for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING))
                   if trial_row(t) == row and t.number < trial.number]
         if not rivals:
             return trial, row
-        study.tell(trial, state=TrialState.FAIL)
+        _fail(study, trial)
 
 
 def work(storage, rows: list[str], train: Callable[[str, Callable[[], None]], float | None],
-         study_name: str = STUDY_NAME, stale_after_s: float = 600.0, choices: list[str] | None = None) -> list[str]:
+         study_name: str = STUDY_NAME, stale_after_s: float = 600.0, ready: Callable[[str], bool] = lambda row: True
+         ) -> list[str]:
     """Train rows of the study until none is left; returns the rows this worker trained. ``train(row, heartbeat)``
     trains one row (calling ``heartbeat`` now and then) and returns its trial's value (None: no score, the trial
-    fails). ``choices``: every row any worker of the study may name (the parameter's one distribution; default
-    ``rows``), so that workers can be given different rows."""
-    choices = sorted(set(choices or rows) | set(rows))
+    fails). ``ready(row)``: whether a row can start now."""
     study = create_study(open_storage(storage), study_name, optuna.samplers.RandomSampler())
     worker, trained = Worker(), []
     while True:
         fail_stale_trials(study, worker, stale_after_s)
-        got = claim(study, rows, worker, choices)
+        got = claim(study, rows, worker, ready)
         if got is None:
             return trained
         trial, row = got
         print(f"grid study {study_name}: trial {trial.number} trains {row}", flush=True)
+
+        def beat(trial=trial) -> None:
+            try:
+                trial.set_user_attr(HEARTBEAT_ATTR, time.time())
+            except optuna.exceptions.UpdateFinishedTrialError:  # judged stale and failed: another worker has it
+                raise SystemExit(f"grid study {study_name}: trial {trial.number} ({row}) was failed by another "
+                                 "worker; stopping its training") from None
+
         try:
-            value = train(row, lambda: trial.set_user_attr(HEARTBEAT_ATTR, time.time()))
+            value = train(row, beat)
         except BaseException:
-            study.tell(trial, state=TrialState.FAIL)
+            _fail(study, trial)
             raise
         if value is None:
-            study.tell(trial, state=TrialState.FAIL)
+            _fail(study, trial)
             raise SystemExit(f"grid study {study_name}: {row} left no validation score")
         study.tell(trial, value)
         trained.append(row)

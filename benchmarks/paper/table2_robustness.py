@@ -28,6 +28,8 @@ def collected(r):
 def run(episodes: int = C.EPISODES) -> str:
     res = {(e.label, layout): C.results(e, env, episodes) for e in ENTRIES for layout, env in C.LAYOUT_IDS.items()}
     labels = [e.label for e in ENTRIES if res[(e.label, "semi-clustered")]]
+    # the paper's MAAC beside our best on validation, or beside our last where no run has a validation record
+    paper_rows = dict(PAPER_ROW) if "MAAC, best on validation" in labels else {"MAAC, last": "MAAC", "CPFA": "CPFA"}
     rows, lines = [], [C.seeds_line(episodes), "",
                        "Collected at 1000 steps (% change from semi-clustered); the paper's Table II in brackets.", "",
                        "| distribution | " + " | ".join(labels) + " |",
@@ -38,7 +40,7 @@ def run(episodes: int = C.EPISODES) -> str:
             m, h, over = C.stat(res[(label, layout)], collected)
             base = C.stat(res[(label, "semi-clustered")], collected)[0]
             change = 100 * (m - base) / base
-            paper = PAPER.get(PAPER_ROW.get(label, ""), {}).get(layout)
+            paper = PAPER.get(paper_rows.get(label, ""), {}).get(layout)
             ptxt = f" [{paper}]" if paper is not None else ""
             ctxt = "" if layout == "semi-clustered" else f" ({change:+.1f} %)"
             cells.append(f"{C.pm_stat(res[(label, layout)], collected)}{ctxt}{ptxt}")

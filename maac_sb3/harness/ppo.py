@@ -42,8 +42,9 @@ class MarkTimeLimits(VecEnvWrapper):
         obs, rewards, dones, infos = self.venv.step_wait()
         for i in np.flatnonzero(dones):
             info = infos[i]
-            info["TimeLimit.truncated"] = bool(info.get("step", 0) >= self.max_steps
-                                               and info.get("collected", 0) < self.n_resources)
+            # what was off the ground at the start (a mid-episode start, a drawn resource count) counts as done
+            left = self.n_resources - info.get("taken_at_start", 0) - info.get("collected", 0)
+            info["TimeLimit.truncated"] = bool(info.get("step", 0) >= self.max_steps and left > 0)
         return obs, rewards, dones.astype(bool), infos
 
 

@@ -120,7 +120,8 @@ class MAACReplayBuffer(ReplayBuffer):
         is: a run resumed with a larger ``buffer_size`` than its checkpoint's buffer was made with (MAAC's
         ``load_replay_buffer``). A smaller or equal size changes nothing (the loaded buffer is kept, as SB3 keeps
         it). Only a buffer that has not wrapped yet can grow: once full, its rows are no longer in the order they
-        were written. Returns whether it grew."""
+        were written (a 1M-transition buffer of 12 envs holds 83,333 rows, so it fills at 999,996 transitions: a
+        run's 1M checkpoint at 999,960 can still grow). Returns whether it grew."""
         rows = max(buffer_size // self.n_envs, 1)
         if rows <= self.buffer_size:
             return False

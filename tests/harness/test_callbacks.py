@@ -46,6 +46,24 @@ def test_ppo_view_marks_time_limits_and_keeps_the_final_metrics():
     assert all(i["TimeLimit.truncated"] and i["step"] == 30 and "terminal_observation" in i for i in infos)
 
 
+def test_ppo_view_counts_what_was_off_the_ground_at_the_start_as_done():
+    """A world that collected all it had (its drawn count, or what a mid-episode start left) exactly at max_steps
+    terminated: it is not marked truncated; one with resources left is."""
+    import numpy as np
+
+    from maac_sb3.harness.ppo import MarkTimeLimits
+
+    class Stub:  # the least of a VecEnv that step_wait reads
+        num_envs, observation_space, action_space, render_mode = 2, None, None, None
+
+        def step_wait(self):
+            infos = [dict(step=30, collected=20, taken_at_start=28), dict(step=30, collected=20, taken_at_start=20)]
+            return np.zeros(2), np.zeros(2), np.ones(2, bool), infos
+
+    _, _, _, infos = MarkTimeLimits(Stub(), max_steps=30, n_resources=48).step_wait()
+    assert [i["TimeLimit.truncated"] for i in infos] == [False, True]
+
+
 def test_manifest_survives_a_kill_mid_write(tmp_path, monkeypatch):
     """The manifest is replaced whole: a run killed while writing it keeps the last one and still resumes."""
     import json

@@ -419,47 +419,49 @@ def test_experiments_give_maac_over_its_seeds_with_both_selections(two_seeds, mo
 
 def test_grid_study_workers_take_the_rows_no_trial_holds(tmp_path):
     """The grid as an optuna study: a worker trains every row no trial holds, skips one a live worker elsewhere is
-    training, and runs again a row whose worker died (its process gone on this host, or its heartbeat stale)."""
+    training, runs again a row whose worker died (its process gone on this host, or its heartbeat stale), takes
+    a claim whose worker died before asking, waits with a row that is not ready, and leaves other rows alone."""
     import os
     import subprocess
     import time
 
     import optuna
-    from optuna.distributions import CategoricalDistribution
 
     from benchmarks.paper import grid_study as G
     from maac_sb3.scripted.tuning import HEARTBEAT_ATTR, WORKER_ATTR, open_storage
 
     storage = str(tmp_path / "grid.journal")
-    rows = ["a", "b", "c", "d", "e"]
+    rows = ["a", "b", "c", "d", "e", "f", "g"]
     study = optuna.create_study(storage=open_storage(storage), study_name=G.STUDY_NAME, direction="maximize",
                                 load_if_exists=True)
-    dist = {G.ROW: CategoricalDistribution(rows)}
 
     def running(row: str, worker: dict, beat: float) -> None:
-        study.enqueue_trial({G.ROW: row})
-        t = study.ask(dist)
+        study.enqueue_trial({}, user_attrs={G.ROW: row})
+        t = study.ask()
         t.set_user_attr(WORKER_ATTR, worker)
         t.set_user_attr(HEARTBEAT_ATTR, beat)
 
-    study.enqueue_trial({G.ROW: "a"})
-    study.tell(study.ask(dist), 1.0)  # "a" is finished already
+    study.enqueue_trial({}, user_attrs={G.ROW: "a"})
+    study.tell(study.ask(), 1.0)  # "a" is finished already
     dead = subprocess.Popen(["true"])
     dead.wait()
     running("b", {"host": "elsewhere", "pid": 1, "id": "x"}, time.time())  # alive on another machine
     running("c", {"host": "elsewhere", "pid": 1, "id": "y"}, time.time() - 3600)  # its heartbeat is an hour old
     running("d", {"host": os.uname().nodename, "pid": dead.pid, "id": "z"}, time.time())  # its process is gone
+    study.enqueue_trial({}, user_attrs={G.ROW: "f"})  # claimed by a worker that died before asking
     beats = []
 
     def train(row, heartbeat):
         heartbeat()
         beats.append(row)
-        return {"c": 3.0, "d": 4.0, "e": 5.0}[row]
+        return float(ord(row))
 
-    trained = G.work(storage, rows, train, stale_after_s=600)
-    assert trained == beats == ["c", "d", "e"]
+    trained = G.work(storage, rows[:-1] + ["h"], train, stale_after_s=600, ready=lambda row: row != "h")
+    assert sorted(trained) == sorted(beats) == ["c", "d", "e", "f"]
     by_row = {}
     for t in study.get_trials(deepcopy=False):
         by_row.setdefault(G.trial_row(t), []).append(t.state.name)
     assert by_row["b"] == ["RUNNING"] and by_row["c"] == ["FAIL", "COMPLETE"] and by_row["e"] == ["COMPLETE"]
-    assert G.work(storage, rows, train) == []  # nothing left for a second worker
+    assert "g" not in by_row and "h" not in by_row  # not this worker's row; not ready
+    assert G.work(storage, ["a", "b", "c"], train) == []  # nothing left for a second worker with those rows
+    assert G.work(storage, ["g"], train) == ["g"]  # a worker given another row takes it
