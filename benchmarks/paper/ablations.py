@@ -235,9 +235,7 @@ def committed_rows() -> dict[tuple[str, int], dict]:
 
 
 def cell(row: dict, key: str) -> str:
-    from maac_sb3.evaluate import _pm
-
-    return _pm(float(row[key]), float(row[f"{key}_ci95"]))
+    return C.pm_ci(row[key], row[f"{key}_ci95"])
 
 
 GRID_STEP = C.CHECKPOINT_STEP
@@ -385,6 +383,40 @@ def seeds_table(by_run: dict[str, list[dict]]) -> list[str]:
     return lines
 
 
+# a row that goes on from another's checkpoint, beside the paper run that goes on from the same one (start_from)
+PAIRED = {"n48_buffer_1_5M": "maac_semi"}
+
+
+def paired_table(by_run: dict[str, list[dict]], episodes: int) -> list[str]:
+    """Each PAIRED row beside its paper run, checkpoint by checkpoint after their shared start: the same state at
+    the start row's budget, one change after it (for n48_buffer_1_5M a replay buffer that is not overwritten). The
+    paper run's numbers come from its committed validation scores and policy snapshots."""
+    lines = []
+    for name, paper in PAIRED.items():
+        if name not in by_run or not C.available(paper):
+            continue
+        start = ABLATIONS[ABLATIONS[name].start].budget
+        ours = {int(r["transitions"]): r for r in by_run[name] if int(r["transitions"]) >= start}
+        val = {int(r["transitions"]): r for r in C.record(paper).get("validation") or []}
+        lines += ["", f"`{name}` beside `{paper}`, from the same {start:,}-transition checkpoint of "
+                  f"`{ABLATIONS[name].start}` (validation, and test worlds by step 1000):", "",
+                  f"| transitions | {name}: validation | {paper}: validation | {name}: argmax | {paper}: argmax | "
+                  f"{name}: sampled | {paper}: sampled |", "|---:|---:|---:|---:|---:|---:|---:|"]
+        for mark in sorted(ours):
+            snap = C.snapshot_path(paper, mark)
+            theirs = {}
+            if snap.exists():
+                for mode, deterministic in MODES:
+                    res = C.evaluate_snapshot(snap, ENV, episodes, deterministic)
+                    theirs[mode] = C.pm(res.collected_at[:, -1])
+            v = val.get(mark)
+            lines.append(f"| {mark:,} | {cell(ours[mark], 'validation')} | "
+                         f"{C.pm_ci(v['collected'], v['collected_ci95']) if v else '–'} | "
+                         f"{cell(ours[mark], 'argmax_at_1000')} | {theirs.get('argmax', '–')} | "
+                         f"{cell(ours[mark], 'sampled_at_1000')} | {theirs.get('sampled', '–')} |")
+    return lines
+
+
 def grid_report(episodes: int, remeasure: bool = False) -> str:
     """The training-world grid: each run's test score at every 100k checkpoint, and its best-on-validation and last
     checkpoints side by side. Writes ablation_grid.{md,csv}."""
@@ -416,7 +448,7 @@ def grid_report(episodes: int, remeasure: bool = False) -> str:
                      f"{cell(best, 'validation')} | {cell(best, 'argmax_at_1000')} | {cell(best, 'sampled_at_1000')} | "
                      f"{cell(last, 'argmax_at_1000')} ({int(last['transitions']) // 1000}k) | "
                      f"{cell(last, 'sampled_at_1000')} | {cell(best, 'sampled_agent_collisions')} |")
-    lines += seeds_table(by_run)
+    lines += seeds_table(by_run) + paired_table(by_run, episodes)
     if any(r.get("kept") for r in rows):
         lines += ["", "Rows whose checkpoints are no longer on disk are kept from the committed ablation_grid.csv."]
     lines += ["", "Train a row: `python benchmarks/paper/ablations.py --train NAME` (the command it runs is printed)."]

@@ -559,6 +559,13 @@ def mean_ci(x) -> tuple[float, float]:
     return ci(x)
 
 
+def pm_ci(mean: float, ci95: float, digits: int = 1) -> str:
+    """A mean and CI half-width already measured, as ``pm`` writes them."""
+    from maac_sb3.evaluate import _pm
+
+    return _pm(float(mean), float(ci95), digits)
+
+
 def pm(x, digits: int = 1) -> str:
     from maac_sb3.evaluate import _pm
 

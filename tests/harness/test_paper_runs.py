@@ -465,3 +465,20 @@ def test_grid_study_workers_take_the_rows_no_trial_holds(tmp_path):
     assert "g" not in by_row and "h" not in by_row  # not this worker's row; not ready
     assert G.work(storage, ["a", "b", "c"], train) == []  # nothing left for a second worker with those rows
     assert G.work(storage, ["g"], train) == ["g"]  # a worker given another row takes it
+
+
+def test_the_buffer_row_is_shown_beside_the_paper_run_from_the_same_checkpoint(two_seeds):
+    """ablations.paired_table: n48_buffer_1_5M's checkpoints from n48's 1M on, beside maac_semi's (its committed
+    validation scores and snapshots), which went on from the same checkpoint."""
+    from benchmarks.paper import ablations as A
+
+    row = {"validation": "70.0", "validation_ci95": "2.0", "argmax_at_1000": "60.0", "argmax_at_1000_ci95": "3.0",
+           "sampled_at_1000": "80.0", "sampled_at_1000_ci95": "4.0"}
+    by_run = {"n48_buffer_1_5M": [{"name": "n48_buffer_1_5M", "transitions": m, **row}
+                                  for m in (900_000, 1_000_000, 1_100_000)]}
+    lines = A.paired_table(by_run, episodes=1)
+    table = [line for line in lines if line.startswith("| 1,")]
+    assert [line.split(" | ")[0] for line in table] == ["| 1,000,000", "| 1,100,000"]  # from the shared start on
+    one = C.evaluate_snapshot(two_seeds / "maac_semi" / "1000000.pt", "ForagingSemiClustered-v0", 1)
+    assert table[0].split(" | ")[1:5] == ["70.0 ± 2.0", "50.0 ± 1.0", "60.0 ± 3.0", C.pm(one.collected_at[:, -1])]
+    assert table[1].split(" | ")[2] == "–"  # maac_semi has no record at 1.1M here
