@@ -156,6 +156,11 @@ for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal"):
                                                  f"{_seed}", seed=_seed)
 
 
+for _seed in (1, 2):  # the buffer test on n48's other seeds, each from its own seed's 1M checkpoint
+    ABLATIONS[f"n48_buffer_1_5M_s{_seed}"] = replace(ABLATIONS["n48_buffer_1_5M"], note=(
+        f"{ABLATIONS['n48_buffer_1_5M'].note}; training seed {_seed} (from n48_s{_seed}; beside maac_semi_s{_seed})"),
+        seed=_seed, start=f"n48_s{_seed}")
+
 _ORDER = list(ABLATIONS)
 assert all(a.start is None or _ORDER.index(a.start) < _ORDER.index(n) for n, a in ABLATIONS.items()), \
     "a row that goes on from another comes after it (grid_rows takes that row's rows first)"
@@ -384,7 +389,7 @@ def seeds_table(by_run: dict[str, list[dict]]) -> list[str]:
 
 
 # a row that goes on from another's checkpoint, beside the paper run that goes on from the same one (start_from)
-PAIRED = {"n48_buffer_1_5M": "maac_semi"}
+PAIRED = {"n48_buffer_1_5M": "maac_semi", "n48_buffer_1_5M_s1": "maac_semi_s1", "n48_buffer_1_5M_s2": "maac_semi_s2"}
 
 
 def paired_table(by_run: dict[str, list[dict]], episodes: int) -> list[str]:
