@@ -189,6 +189,9 @@ def start_from(run: Run, source: Run) -> None:
     fresh = json.loads(json.dumps(dataclasses.asdict(config_for(run.env, **{
         **wanted.get("env_kwargs", {}), **parse_env_kwargs(list(run.env_kwargs))}))))
     recorded = trained_world(str(src), source.env)
+    if isinstance(recorded, dict):  # a field added after the source trained: it trained with its default (off)
+        defaults = json.loads(json.dumps(dataclasses.asdict(config_for(source.env))))
+        recorded = {**{k: v for k, v in defaults.items() if k not in recorded}, **recorded}
     checks = [(source.algo == run.algo, f"algorithm {source.algo} against {run.algo}"),
               (source.env == run.env, f"env {source.env} against {run.env}"),
               (source.seed == run.seed, f"training seed {source.seed} against {run.seed}"),

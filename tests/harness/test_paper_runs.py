@@ -343,6 +343,22 @@ def test_a_grid_row_that_goes_on_from_another_reuses_its_rows(tmp_path, monkeypa
         ("n48", 900_000), ("n48", 1_000_000), ("n48_more", 900_000), ("n48_more", 1_000_000), ("n48_more", 1_100_000)]
 
 
+def test_start_from_a_run_recorded_before_a_world_field_existed(tmp_path):
+    """A source whose manifest predates a world field (here n_resources_min) trained with its default: accepted."""
+    import dataclasses
+
+    from mpe_foraging.lookup import config_for
+
+    source = _finished_source(tmp_path)
+    manifest = json.loads((C.run_dir(source) / "manifest.json").read_text())
+    manifest["world"].pop("n_resources_min")
+    (C.run_dir(source) / "manifest.json").write_text(json.dumps(manifest))
+    run = C.Run("maac_semi", "maac", "ForagingSemiClustered-v0", "test", folder=str(tmp_path / "paper"))
+    C.start_from(run, source)
+    assert C.run_dir(run).is_dir()
+    assert "n_resources_min" in {f.name for f in dataclasses.fields(config_for(run.env))}
+
+
 @pytest.mark.parametrize("seed, world, why", [(1, {}, "training seed"), (0, {"n_agents": 5}, "the world")])
 def test_start_from_refuses_a_run_that_differs(tmp_path, seed, world, why):
     source = _finished_source(tmp_path, seed=seed, **world)
