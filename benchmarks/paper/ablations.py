@@ -302,8 +302,9 @@ def grid_rows(episodes: int, remeasure: bool = False) -> list[dict]:
         run = ablation_run(name)
         found = grid_checkpoints(run)
         # a row that went on from another (a.start) has that row's checkpoints up to its budget: their rows, not
-        # measured again
-        inherited = {int(r["transitions"]): r for r in rows if a.start is not None and r["name"] == a.start
+        # measured again (once it has begun: a row not yet started shows nothing)
+        begun = C.run_dir(run).exists() or any(n == name for (n, _) in earlier)
+        inherited = {int(r["transitions"]): r for r in rows if a.start is not None and begun and r["name"] == a.start
                      and int(r["transitions"]) <= ABLATIONS[a.start].budget}
         marks = sorted(set(found) | set(inherited) | {m for (n, m) in earlier if n == name})
         for mark in marks:

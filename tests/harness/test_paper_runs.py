@@ -332,7 +332,11 @@ def test_a_grid_row_that_goes_on_from_another_reuses_its_rows(tmp_path, monkeypa
     monkeypatch.setattr(A, "ABLATIONS", {
         "n48": A.grid("lead", "n_resources:48", params=()),
         "n48_more": A.replace(A.grid("on", "n_resources:48", params=("buffer_size:1500000",)), budget=1_500_000,
-                              start="n48")})
+                              start="n48"),
+        "n48_later": A.replace(A.grid("not begun", "n_resources:48", params=("buffer_size:1500000",)),
+                               budget=1_500_000, start="n48")})
+    monkeypatch.setattr(A, "ablation_run", lambda name: C.Run(name, "maac", A.ENV, "test",
+                                                              folder=str(tmp_path / "runs" / name)))
     monkeypatch.setattr(A, "grid_checkpoints", lambda run: {})
     monkeypatch.setattr(C, "RESULTS", tmp_path)
     row = {"validation": "90.0", "validation_ci95": "1", "argmax_at_1000": "80"}
