@@ -233,7 +233,9 @@ def evaluation_env_kwargs(algo: str, run_dir: str | None, env_id: str, overrides
     """The world a saved model is evaluated or watched in: the test world of the world it trained in
     (``trained_world``: the env id's world, with what the robots are, sense and observe kept from training and the
     training-only fields, such as the resource count and episode length, at the test world's: ``test_world_kwargs``),
-    then ``overrides``, then ``max_steps``, in the algorithm's action mode."""
+    then ``overrides``, then ``max_steps``, in the algorithm's action mode. A model file of another algorithm is a
+    HarnessError first (its world would fail in this algorithm's action mode with a less useful message)."""
+    check_algorithm(algo, model_path)
     trained = trained_world(run_dir, env_id, model_path)
     return harness_env_kwargs(algo, {**test_world_kwargs(trained), **(overrides or {}), "max_steps": max_steps})
 
@@ -250,15 +252,21 @@ def check_model_fits(algo: str, model, venv) -> None:
                            "trained on (same n_agents, n_observed_resources, n_observed_blocks)")
 
 
+def check_algorithm(algo: str, path: str | None) -> str | None:
+    """The algorithm the model file holds (None if it does not say); a HarnessError if it is not ``algo``."""
+    held = model_algorithm(path)
+    if held is not None and held != algo:
+        raise HarnessError(f"{path} holds a {held} model, not {algo}: use --algo {held}")
+    return held
+
+
 def load_for_predict(algo: str, path: str):
     """A loaded model whose ``predict`` takes joint (B, N, D) observations (a parameter-sharing one, PPO, is
     wrapped). A file of another algorithm, or a damaged one, is a HarnessError in one line."""
     import zipfile
 
     spec = get(algo)
-    held = model_algorithm(path)
-    if held is not None and held != algo:
-        raise HarnessError(f"{path} holds a {held} model, not {algo}: use --algo {held}")
+    held = check_algorithm(algo, path)
     if spec.scripted:  # their load names a damaged file itself (ScriptedModelError)
         return spec.model_class.load(path)
     if held is None and _model_data(path) is None:
