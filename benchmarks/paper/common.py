@@ -531,10 +531,8 @@ def stat(res: list, metric) -> tuple[float, float, str]:
 
 
 def pm_stat(res: list, metric, digits: int = 1) -> str:
-    from maac_sb3.evaluate import _pm
-
     m, h, _ = stat(res, metric)
-    return _pm(m, h, digits)
+    return pm_ci(m, h, digits)
 
 
 def seeds_note(entries: list[Entry]) -> list[str]:

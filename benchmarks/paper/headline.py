@@ -95,15 +95,9 @@ def table(episodes: int) -> tuple[list[str], list[dict]]:
 def run(episodes: int = C.EPISODES) -> str:
     lines, maac = table(episodes)
     C.write_csv(C.RESULTS / "headline.csv", maac)
-    runs = sorted({n for r in maac for n in r["runs"].split()}, key=lambda n: C.RUNS[n].seed)
-    lines = [C.seeds_line(episodes), "", *lines, "",
-             "MAAC is trained on semi-clustered; each of its training seeds contributes its model selected on the "
-             "validation worlds (best on validation) or its last, acting by argmax (as the reference evaluates) or "
-             "sampling its policy. A MAAC cell is the mean over its training seeds with a 95 % CI over the seeds' "
-             "means; with one seed, over its test episodes. MAAC runs: " + (", ".join(f"`{n}`" for n in runs) or
-                                                                          "none committed") + ". Its block "
-             "collisions are maac_blocks' (Fig. 8). CPFA and DDSA come from Table II and Fig. 6. docs/results.md "
-             "has every experiment."]
+    lines = [C.seeds_line(episodes), "", *lines, *C.seeds_note(C.maac_entries(MAAC_GROUP)), "",
+             "MAAC is trained on semi-clustered. Its block collisions are maac_blocks' (Fig. 8). CPFA and DDSA come "
+             "from Table II and Fig. 6. docs/results.md has every experiment."]
     return C.write_md(C.RESULTS / "headline.md", "Headline: the paper's experiments on our world", lines)
 
 
