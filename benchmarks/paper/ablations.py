@@ -29,6 +29,8 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
     for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_len200_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n48_buffer_1_5M --skip-evaluation  # on from n48's 1M (start)
+    for n in n48_s3 n48_buffer_1_5M_s3 n48_to_1_5M_s3; do  # the buffer test again, on seed 3, with its pair
+        python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --grid-only
 
 A row with ``start`` goes on from that row's finished run (common.start_from: its folder is copied, the row's
@@ -40,7 +42,7 @@ The same rows as trials of an optuna study, so that the queue spreads over machi
 one after another, as the loop above does.
 
 Then training seeds 1 and 2 of the rows that lead (``<row>_s1``, ``<row>_s2``: n48, n48_spu200,
-n48_spu200_site and n48_spu200_anneal so far); the table adds each group's mean over its seeds, with a 95 % CI
+n48_spu200_site and n48_spu200_anneal so far; n48 also seed 3); the table adds each group's mean over its seeds, with a 95 % CI
 over the seeds.
 """
 
@@ -156,10 +158,18 @@ for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal"):
                                                  f"{_seed}", seed=_seed)
 
 
-for _seed in (1, 2):  # the buffer test on n48's other seeds, each from its own seed's 1M checkpoint
-    ABLATIONS[f"n48_buffer_1_5M_s{_seed}"] = replace(ABLATIONS["n48_buffer_1_5M"], note=(
-        f"{ABLATIONS['n48_buffer_1_5M'].note}; training seed {_seed} (from n48_s{_seed}; beside maac_semi_s{_seed})"),
-        seed=_seed, start=f"n48_s{_seed}")
+# the buffer test on another seed, and its pair: the same 1M checkpoint on to 1.5M with the paper's 1M buffer (the
+# first 1.5M transitions of a paper-preset run), so both sides are measured alike while their folders are on disk.
+# On n48's seed 3, not 1 or 2: their folders were lost, and training seed 1 again from scratch did not give the same
+# run (validation at 100k 2.4 against the committed 1.6), so a retrain would have mixed two runs under one name.
+ABLATIONS["n48_s3"] = replace(ABLATIONS["n48"], note=f"{ABLATIONS['n48'].note}; training seed 3", seed=3)
+ABLATIONS["n48_buffer_1_5M_s3"] = replace(ABLATIONS["n48_buffer_1_5M"], note=(
+    f"{ABLATIONS['n48_buffer_1_5M'].note}; training seed 3 (from n48_s3; beside n48_to_1_5M_s3)"),
+    seed=3, start="n48_s3")
+ABLATIONS["n48_to_1_5M_s3"] = replace(grid(
+    "the grid's lead (n48) from its 1M checkpoint on to 1.5M with the paper's 1M buffer, which overwrites from 1M (a "
+    "paper-preset run's first 1.5M transitions); training seed 3 (from n48_s3; beside n48_buffer_1_5M_s3)",
+    "n_resources:48", params=()), seed=3, budget=1_500_000, start="n48_s3")
 
 _ORDER = list(ABLATIONS)
 assert all(a.start is None or _ORDER.index(a.start) < _ORDER.index(n) for n, a in ABLATIONS.items()), \
@@ -390,36 +400,53 @@ def seeds_table(by_run: dict[str, list[dict]]) -> list[str]:
 
 
 # a row that goes on from another's checkpoint, beside the paper run that goes on from the same one (start_from)
-PAIRED = {"n48_buffer_1_5M": "maac_semi", "n48_buffer_1_5M_s1": "maac_semi_s1", "n48_buffer_1_5M_s2": "maac_semi_s2"}
+# (a paper run, from its committed validation scores and policy snapshots, or another grid row)
+PAIRED = {"n48_buffer_1_5M": "maac_semi", "n48_buffer_1_5M_s3": "n48_to_1_5M_s3"}
+
+
+def partner_cells(partner: str, marks: list[int], by_run: dict[str, list[dict]], episodes: int
+                  ) -> dict[int, tuple[str, str, str]]:
+    """A PAIRED row's partner at ``marks``: (validation, argmax, sampled) cells. A grid row's come from its table
+    rows; a paper run's from its committed validation scores and policy snapshots (none if it is not published)."""
+    if partner in ABLATIONS:
+        return {int(r["transitions"]): (cell(r, "validation"), cell(r, "argmax_at_1000"), cell(r, "sampled_at_1000"))
+                for r in by_run.get(partner, [])}
+    if not C.available(partner):
+        return {}
+    val = {int(r["transitions"]): r for r in C.record(partner).get("validation") or []}
+    cells = {}
+    for mark in marks:
+        theirs = {}
+        snap = C.snapshot_path(partner, mark)
+        if snap.exists():
+            for mode, deterministic in MODES:
+                theirs[mode] = C.pm(C.evaluate_snapshot(snap, ENV, episodes, deterministic).collected_at[:, -1])
+        v = val.get(mark)
+        cells[mark] = (C.pm_ci(v["collected"], v["collected_ci95"]) if v else "–", theirs.get("argmax", "–"),
+                       theirs.get("sampled", "–"))
+    return cells
 
 
 def paired_table(by_run: dict[str, list[dict]], episodes: int) -> list[str]:
-    """Each PAIRED row beside its paper run, checkpoint by checkpoint after their shared start: the same state at
-    the start row's budget, one change after it (for n48_buffer_1_5M a replay buffer that is not overwritten). The
-    paper run's numbers come from its committed validation scores and policy snapshots."""
+    """Each PAIRED row beside its partner, checkpoint by checkpoint after their shared start: the same state at
+    the start row's budget, one change after it (for n48_buffer_1_5M a replay buffer that is not overwritten)."""
     lines = []
-    for name, paper in PAIRED.items():
-        if name not in by_run or not C.available(paper):
+    for name, partner in PAIRED.items():
+        if name not in by_run:
             continue
         start = ABLATIONS[ABLATIONS[name].start].budget
         ours = {int(r["transitions"]): r for r in by_run[name] if int(r["transitions"]) >= start}
-        val = {int(r["transitions"]): r for r in C.record(paper).get("validation") or []}
-        lines += ["", f"`{name}` beside `{paper}`, from the same {start:,}-transition checkpoint of "
+        theirs = partner_cells(partner, sorted(ours), by_run, episodes)
+        if not theirs:
+            continue
+        lines += ["", f"`{name}` beside `{partner}`, from the same {start:,}-transition checkpoint of "
                   f"`{ABLATIONS[name].start}` (validation, and test worlds by step 1000):", "",
-                  f"| transitions | {name}: validation | {paper}: validation | {name}: argmax | {paper}: argmax | "
-                  f"{name}: sampled | {paper}: sampled |", "|---:|---:|---:|---:|---:|---:|---:|"]
+                  f"| transitions | {name}: validation | {partner}: validation | {name}: argmax | {partner}: argmax | "
+                  f"{name}: sampled | {partner}: sampled |", "|---:|---:|---:|---:|---:|---:|---:|"]
         for mark in sorted(ours):
-            snap = C.snapshot_path(paper, mark)
-            theirs = {}
-            if snap.exists():
-                for mode, deterministic in MODES:
-                    res = C.evaluate_snapshot(snap, ENV, episodes, deterministic)
-                    theirs[mode] = C.pm(res.collected_at[:, -1])
-            v = val.get(mark)
-            lines.append(f"| {mark:,} | {cell(ours[mark], 'validation')} | "
-                         f"{C.pm_ci(v['collected'], v['collected_ci95']) if v else '–'} | "
-                         f"{cell(ours[mark], 'argmax_at_1000')} | {theirs.get('argmax', '–')} | "
-                         f"{cell(ours[mark], 'sampled_at_1000')} | {theirs.get('sampled', '–')} |")
+            v, a, s = theirs.get(mark, ("–", "–", "–"))
+            lines.append(f"| {mark:,} | {cell(ours[mark], 'validation')} | {v} | {cell(ours[mark], 'argmax_at_1000')} "
+                         f"| {a} | {cell(ours[mark], 'sampled_at_1000')} | {s} |")
     return lines
 
 
