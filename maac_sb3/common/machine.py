@@ -1,12 +1,13 @@
 """What a measurement depends on, described once: a run's manifest and every benchmark's results use this.
 
 :func:`machine` is the record (CPU, cores, torch, its threads, CUDA, Python); :func:`machine_line` its one-line
-form; :func:`load_average` and :func:`bf16_hardware` the extras some benchmarks print beside it. torch is
-imported only when the record asks for it.
+form; :func:`code_version` the code a run trained with; :func:`load_average` and :func:`bf16_hardware` the extras
+some benchmarks print beside it. torch is imported only when the record asks for it.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import platform
 from typing import Any
@@ -40,6 +41,23 @@ def machine_line() -> str:
     """``"<cpu>, <cores> cores, Python <version>"``: the machine in a results file's header."""
     m = machine(torch=False)
     return f"{m['cpu']}, {m['cores']} cores, Python {m['python']}"
+
+
+@functools.lru_cache(maxsize=None)
+def code_version() -> dict[str, Any] | None:
+    """The code a run trains with: ``commit`` (the git HEAD of the checkout this package is imported from) and
+    ``dirty`` (uncommitted changes to tracked files), or None outside a git checkout (an installed wheel). Two runs
+    of one seed differ when the code between them changed how a draw or a sum falls, so the record says which.
+    Read once per process (a training calls it as it starts): the checkout may move on while it runs."""
+    import subprocess
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    try:
+        git = lambda *a: subprocess.run(["git", "-C", here, *a], capture_output=True, text=True,  # noqa: E731
+                                        timeout=10, check=True).stdout.strip()
+        return {"commit": git("rev-parse", "HEAD"), "dirty": bool(git("status", "--porcelain", "--untracked-files=no"))}
+    except (OSError, subprocess.SubprocessError):
+        return None
 
 
 def load_average() -> tuple[float, float, float]:

@@ -23,6 +23,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from maac_sb3.common.callbacks import (AtomicCheckpointCallback, ForagingMetricsCallback, StopOnSignal,
                                       ValidationCallback)
 from maac_sb3.common.evaluation import test_world_kwargs
+from maac_sb3.common.machine import code_version
 from maac_sb3.common.seeds import EVAL_CALLBACK_OFFSET, validation_seeds
 from maac_sb3.common.vec_env import config_for
 from maac_sb3.harness.algorithms import get
@@ -156,6 +157,7 @@ class ForagingExperimentManager(ExperimentManager):
         from mpe_foraging.lookup import world_of, world_record
 
         self._started = time.time()
+        code_version()  # the commit this process trains with, read now (the manifest's segments record it)
         out = super().setup_experiment()  # (model, saved hyperparameters), or None for -optimize
         model = out[0] if out is not None else None
         if model is not None and getattr(model, "world", None) is None and not get(self.algo).scripted:

@@ -14,7 +14,7 @@ import re
 
 from maac_sb3.common.evaluation import test_world_kwargs
 from maac_sb3.common.files import write_whole
-from maac_sb3.common.machine import machine  # what a run's numbers depend on; the manifest's
+from maac_sb3.common.machine import code_version, machine  # what a run's numbers depend on; the manifest's
 from maac_sb3.harness.algorithms import get
 from maac_sb3.harness.envs import harness_env_kwargs
 from maac_sb3.harness.errors import HarnessError
@@ -343,6 +343,7 @@ def write_manifest(run_dir: str, algo: str, env_id: str, seed, budget: int, mode
         "budget_timesteps": int(budget),  # a resumed segment may be given another -n
         "seed": seed,  # a resumed segment draws its own (rollouts, exploration) unless --seed is given
         "machine": machine(),
+        "code": code_version(),  # the commit it trained with: a rerun of the seed on other code is another run
     }
     # a segment is updated at every checkpoint and at the end, so a killed run keeps its wall time too
     same = [i for i, s in enumerate(manifest["segments"])

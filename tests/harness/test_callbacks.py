@@ -105,6 +105,25 @@ def test_manifest_records_the_whole_training_world(tmp_path):
     assert world["layout"] == "clustered" and world["max_steps"] == 100 and world["r_dis"] == env.config.r_dis
 
 
+def test_manifest_records_the_commit_it_trained_with(tmp_path):
+    """Each segment names the code: this checkout's git HEAD, and whether tracked files had changes."""
+    import subprocess
+
+    from maac_sb3.common.machine import code_version
+    from maac_sb3.harness import runs
+
+    class Model:
+        num_timesteps = 0
+
+    code = runs.write_manifest(str(tmp_path), "maac", "ForagingSemiClustered-v0", 0, 100, Model(), 0.0)[
+        "segments"][0]["code"]
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    if not head:  # not run from a git checkout: nothing to name
+        assert code is None
+        return
+    assert code == code_version() and code["commit"] == head and isinstance(code["dirty"], bool)
+
+
 def test_resume_rebuilds_the_recorded_world(tmp_path):
     """A default changed since the run started: the recorded value wins; a field that no longer exists is refused."""
     import dataclasses
