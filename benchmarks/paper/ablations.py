@@ -42,8 +42,8 @@ The same rows as trials of an optuna study, so that the queue spreads over machi
 one after another, as the loop above does.
 
 Then training seeds 1 and 2 of the rows that lead (``<row>_s1``, ``<row>_s2``: n48, n48_spu200,
-n48_spu200_site and n48_spu200_anneal so far; n48 also seed 3); the table adds each group's mean over its seeds, with a 95 % CI
-over the seeds.
+n48_spu200_site and n48_spu200_anneal so far; n48 also seed 3); the table adds each group's mean over its seeds,
+with a 95 % CI over the seeds.
 """
 
 from __future__ import annotations
