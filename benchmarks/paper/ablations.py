@@ -222,6 +222,11 @@ CSV = C.RESULTS / "ablations.csv"
 
 
 def evaluate(path: Path, deterministic: bool, episodes: int, env_kwargs: dict) -> dict:
+    """One checkpoint on the test worlds; sampled actions come from a fixed torch seed, as a snapshot's do
+    (common.evaluate_snapshot), so a row measured again gives the same numbers (rows before 2026-12-21 were not)."""
+    import torch as th
+
+    th.manual_seed(0)
     res = evaluate_model("maac", str(path), None, ENV, episodes, C.MAX_STEPS, C.SEED, env_kwargs=env_kwargs,
                          deterministic=deterministic, progress=False)
     return {"at_100": res.collected_at[:, 0], "at_1000": res.collected_at[:, -1],
