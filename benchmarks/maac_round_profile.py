@@ -1,0 +1,143 @@
+"""Where a MAAC update round's time goes, and the floor its matmuls set at the round's own shapes.
+
+    python benchmarks/maac_round_profile.py [--rounds 20] [--threads 2] [--buffer-size 100000]
+
+The round is ``MAAC.update_round`` on the paper's sizes (benchmarks/maac_update.py's model and buffer). Two
+measurements, in one process:
+
+* **the profile**: ``torch.profiler`` over ``--rounds`` rounds, each operator's own (self) CPU time summed by
+  family: matrix products (mm, bmm, addmm, ...), element-wise and reductions, the optimiser's fused Adam, copies
+  and fills, everything else; what no operator accounts for (Python, numba's attention kernels, dispatch) is the
+  rest of the wall time. The profiler's own overhead inflates every row a little; the whole is given beside an
+  unprofiled round.
+* **the matmul floor**: every matrix product of one round, by its shapes (recorded by the profiler), timed alone
+  in a loop (median over repeats, inputs in cache), summed over the round. That is what the round's matmuls cost
+  if nothing else ran: no round of these semantics at these shapes on this machine with torch's matmuls can be
+  faster, and the element-wise traffic comes on top.
+
+Writes benchmarks/results/maac_round_profile.md. Measure on a quiet machine (pause any training run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import Counter
+from pathlib import Path
+
+import torch as th
+
+from benchmarks.maac_update import fill_buffer, make_model, matmul_peak_gflops, median_ms
+from maac_sb3.common.machine import cpu_name, load_average
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "benchmarks" / "results" / "maac_round_profile.md"
+
+MATMUL = {"aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm", "aten::addbmm", "aten::matmul", "aten::linear",
+          "aten::_addmm_activation"}
+ADAM = {"aten::_fused_adam_", "aten::_fused_adamw_"}
+COPY = {"aten::copy_", "aten::fill_", "aten::zero_", "aten::zeros", "aten::empty", "aten::empty_strided",
+        "aten::clone", "aten::contiguous", "aten::index", "aten::index_select", "aten::gather", "aten::cat",
+        "aten::stack", "aten::to", "aten::_to_copy", "aten::empty_like", "aten::zeros_like", "aten::ones_like"}
+
+
+def family(name: str) -> str:
+    if name in MATMUL:
+        return "matrix products"
+    if name in ADAM:
+        return "optimiser (fused Adam)"
+    if name in COPY:
+        return "copies, fills, allocation, indexing"
+    return "element-wise, reductions, everything else torch runs"
+
+
+def profile(model, rounds: int):
+    """Self CPU time per family (ms per round), operator calls per round, and one round's matmul shapes."""
+    from torch.profiler import ProfilerActivity, profile as torch_profile
+
+    data = [model.replay_buffer.sample(model.batch_size) for _ in range(rounds)]
+    t0 = time.perf_counter()
+    with torch_profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
+        for d in data:
+            model.update_round(d)
+    wall = (time.perf_counter() - t0) * 1e3 / rounds
+    by_family, calls, shapes = Counter(), 0, Counter()
+    for e in prof.key_averages(group_by_input_shape=True):
+        by_family[family(e.key)] += e.self_cpu_time_total / 1e3 / rounds
+        calls += e.count
+        if e.key in ("aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm") and e.input_shapes:
+            shapes[(e.key, tuple(tuple(s) for s in e.input_shapes))] += e.count / rounds
+    return wall, dict(by_family), calls / rounds, shapes
+
+
+def isolated_ms(op: str, shapes: tuple, repeats: int = 50) -> float:
+    """One matrix product of these shapes on its own (median ms, inputs in cache)."""
+    ins = [th.randn(*s) if len(s) else th.tensor(1.0) for s in shapes]
+    if op == "aten::mm":
+        fn = lambda: th.mm(ins[0], ins[1])  # noqa: E731
+    elif op == "aten::bmm":
+        fn = lambda: th.bmm(ins[0], ins[1])  # noqa: E731
+    elif op == "aten::addmm":
+        fn = lambda: th.addmm(ins[0], ins[1], ins[2])  # noqa: E731
+    else:
+        fn = lambda: th.baddbmm(ins[0], ins[1], ins[2])  # noqa: E731
+    return median_ms(fn, repeats, warmup=5)[0]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--rounds", type=int, default=20)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--buffer-size", type=int, default=100_000)
+    args = p.parse_args()
+    th.set_num_threads(args.threads)
+    load_before = load_average()
+    from maac_sb3.common.perf import flush_denormals, keep_freed_memory
+
+    model = make_model(args.buffer_size)
+    fill_buffer(model, args.buffer_size)
+    keep_freed_memory()
+    flush_denormals()
+    plain = lambda: model.update_round(model.replay_buffer.sample(model.batch_size))  # noqa: E731
+    plain_ms, plain_min = median_ms(plain, args.rounds, warmup=5)
+    wall, by_family, calls, shapes = profile(model, args.rounds)
+    floor = {key: isolated_ms(*key) * n for key, n in shapes.items()}
+    floor_ms = sum(floor.values())
+    peak = matmul_peak_gflops()
+    flops = sum(2 * n * _mm_flops(op, s) for (op, s), n in shapes.items())
+    accounted = sum(by_family.values())
+    lines = ["# MAAC update round: where the time goes", "",
+             f"`python benchmarks/maac_round_profile.py --rounds {args.rounds} --threads {args.threads} "
+             f"--buffer-size {args.buffer_size}` on {cpu_name()}, {args.threads} torch threads, torch "
+             f"{th.__version__}; batch {model.batch_size}, {model.n_agents} agents. Load average before the run: "
+             f"{load_before}.", "",
+             f"An unprofiled round: **{plain_ms:.1f} ms** median ({plain_min:.1f} min) over {args.rounds} rounds; "
+             f"profiled: {wall:.1f} ms, {calls:.0f} operator calls per round.", "",
+             "| per round, profiled | ms | of the profiled round |", "|---|---:|---:|"]
+    for name, ms in sorted(by_family.items(), key=lambda kv: -kv[1]):
+        lines.append(f"| {name} (operators' self time) | {ms:.1f} | {100 * ms / wall:.0f} % |")
+    lines.append(f"| not in any operator (Python, numba's attention kernels, dispatch) | {wall - accounted:.1f} | "
+                 f"{100 * (wall - accounted) / wall:.0f} % |")
+    lines += ["", f"The matmul floor: the round's {sum(shapes.values()):.0f} matrix products "
+              f"({flops / 1e9:.2f} GFLOP of the round's matmuls) timed alone at their own shapes sum to "
+              f"**{floor_ms:.1f} ms** ({flops / floor_ms / 1e6:.0f} GFLOP/s; a 2048² float32 product reaches "
+              f"{peak:.0f} GFLOP/s in the same run). The costliest shapes:", "",
+              "| operator | input shapes | per round | alone, ms each | ms per round |", "|---|---|---:|---:|---:|"]
+    for (op, s), ms in sorted(floor.items(), key=lambda kv: -kv[1])[:12]:
+        n = shapes[(op, s)]
+        lines.append(f"| {op} | {' · '.join('x'.join(map(str, x)) for x in s if x)} | {n:g} | {ms / n:.3f} | {ms:.2f} |")
+    lines += ["", "Reading it: a round of these semantics cannot run faster than its matmul floor plus the "
+              "element-wise passes it needs; the rows above say how much of today's round each part is."]
+    OUT.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+def _mm_flops(op: str, shapes: tuple) -> float:
+    """Multiply-adds of one product from its input shapes (the bias of addmm/baddbmm is not a product)."""
+    a, b = (shapes[0], shapes[1]) if op in ("aten::mm", "aten::bmm") else (shapes[1], shapes[2])
+    batch = a[0] if len(a) == 3 else 1
+    return batch * a[-2] * a[-1] * b[-1]
+
+
+if __name__ == "__main__":
+    main()
