@@ -125,7 +125,8 @@ def main() -> None:
               "| operator | input shapes | per round | alone, ms each | ms per round |", "|---|---|---:|---:|---:|"]
     for (op, s), ms in sorted(floor.items(), key=lambda kv: -kv[1])[:12]:
         n = shapes[(op, s)]
-        lines.append(f"| {op} | {' · '.join('x'.join(map(str, x)) for x in s if x)} | {n:g} | {ms / n:.3f} | {ms:.2f} |")
+        shown = " · ".join("x".join(map(str, x)) for x in s if x)
+        lines.append(f"| {op} | {shown} | {n:g} | {ms / n:.3f} | {ms:.2f} |")
     lines += ["", "Reading it: a round of these semantics cannot run faster than its matmul floor plus the "
               "element-wise passes it needs; the rows above say how much of today's round each part is."]
     OUT.write_text("\n".join(lines) + "\n")

@@ -29,7 +29,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
     for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_len200_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n48_buffer_1_5M --skip-evaluation  # on from n48's 1M (start)
-    for n in n48_s3 n48_buffer_1_5M_s3 n48_to_1_5M_s3; do  # the buffer test again, on seed 3, with its pair
+    for n in n48_s3 n48_buffer_1_5M_s3 n48_buffer_1M_s3; do  # the buffer test again, on seed 3, with its pair
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --grid-only
 
@@ -162,14 +162,17 @@ for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal"):
 # first 1.5M transitions of a paper-preset run), so both sides are measured alike while their folders are on disk.
 # On n48's seed 3, not 1 or 2: their folders were lost, and training seed 1 again from scratch did not give the same
 # run (validation at 100k 2.4 against the committed 1.6), so a retrain would have mixed two runs under one name.
+# Both go on to 1.3M, not 1.5M: 300k of overwriting (every turn so far came within 250k of it), what fits one
+# session at the ~240 transitions/s of the 2-core AMD EPYC it ran on (a larger -n resumes them further).
+SEED3_BUDGET = 1_300_000
 ABLATIONS["n48_s3"] = replace(ABLATIONS["n48"], note=f"{ABLATIONS['n48'].note}; training seed 3", seed=3)
 ABLATIONS["n48_buffer_1_5M_s3"] = replace(ABLATIONS["n48_buffer_1_5M"], note=(
-    f"{ABLATIONS['n48_buffer_1_5M'].note}; training seed 3 (from n48_s3; beside n48_to_1_5M_s3)"),
-    seed=3, start="n48_s3")
-ABLATIONS["n48_to_1_5M_s3"] = replace(grid(
-    "the grid's lead (n48) from its 1M checkpoint on to 1.5M with the paper's 1M buffer, which overwrites from 1M (a "
-    "paper-preset run's first 1.5M transitions); training seed 3 (from n48_s3; beside n48_buffer_1_5M_s3)",
-    "n_resources:48", params=()), seed=3, budget=1_500_000, start="n48_s3")
+    f"{ABLATIONS['n48_buffer_1_5M'].note}; training seed 3 (from n48_s3, to 1.3M; beside n48_buffer_1M_s3)"),
+    seed=3, budget=SEED3_BUDGET, start="n48_s3")
+ABLATIONS["n48_buffer_1M_s3"] = replace(grid(
+    "the grid's lead (n48) from its 1M checkpoint on to 1.3M with the paper's 1M buffer, which overwrites from 1M (a "
+    "paper-preset run's first 1.3M transitions); training seed 3 (from n48_s3; beside n48_buffer_1_5M_s3)",
+    "n_resources:48", params=()), seed=3, budget=SEED3_BUDGET, start="n48_s3")
 
 _ORDER = list(ABLATIONS)
 assert all(a.start is None or _ORDER.index(a.start) < _ORDER.index(n) for n, a in ABLATIONS.items()), \
@@ -406,7 +409,7 @@ def seeds_table(by_run: dict[str, list[dict]]) -> list[str]:
 
 # a row that goes on from another's checkpoint, beside the paper run that goes on from the same one (start_from)
 # (a paper run, from its committed validation scores and policy snapshots, or another grid row)
-PAIRED = {"n48_buffer_1_5M": "maac_semi", "n48_buffer_1_5M_s3": "n48_to_1_5M_s3"}
+PAIRED = {"n48_buffer_1_5M": "maac_semi", "n48_buffer_1_5M_s3": "n48_buffer_1M_s3"}
 
 
 def partner_cells(partner: str, marks: list[int], by_run: dict[str, list[dict]], episodes: int

@@ -505,19 +505,20 @@ def test_the_buffer_row_is_shown_beside_the_paper_run_from_the_same_checkpoint(t
 
 
 def test_the_buffer_row_of_another_seed_is_shown_beside_its_grid_row_pair():
-    """ablations.paired_table: n48_buffer_1_5M_s3 beside n48_to_1_5M_s3, another grid row that went on from the same
+    """ablations.paired_table: n48_buffer_1_5M_s3 beside n48_buffer_1M_s3, another grid row that went on from the same
     n48_s3 checkpoint with the paper's buffer: both sides from their own table rows, from the shared start on."""
     from benchmarks.paper import ablations as A
 
-    assert A.ABLATIONS["n48_to_1_5M_s3"].start == A.ABLATIONS["n48_buffer_1_5M_s3"].start == "n48_s3"
-    assert A.ABLATIONS["n48_to_1_5M_s3"].params == () and A.ABLATIONS["n48_to_1_5M_s3"].budget == 1_500_000
+    pair, ours = A.ABLATIONS["n48_buffer_1M_s3"], A.ABLATIONS["n48_buffer_1_5M_s3"]
+    assert pair.start == ours.start == "n48_s3"
+    assert pair.params == () and pair.budget == ours.budget
 
     def rows(name, value):
         return [{"name": name, "transitions": m, "validation": str(value), "validation_ci95": "1.0",
                  "argmax_at_1000": str(value + 1), "argmax_at_1000_ci95": "1.0", "sampled_at_1000": str(value + 2),
                  "sampled_at_1000_ci95": "1.0"} for m in (900_000, 1_000_000, 1_100_000)]
 
-    by_run = {"n48_buffer_1_5M_s3": rows("n48_buffer_1_5M_s3", 70), "n48_to_1_5M_s3": rows("n48_to_1_5M_s3", 30)}
+    by_run = {"n48_buffer_1_5M_s3": rows("n48_buffer_1_5M_s3", 70), "n48_buffer_1M_s3": rows("n48_buffer_1M_s3", 30)}
     table = [line for line in A.paired_table(by_run, episodes=1) if line.startswith("| 1,")]
     assert [line.split(" | ")[0] for line in table] == ["| 1,000,000", "| 1,100,000"]
     assert table[1].split(" | ")[1:] == ["70.0 ± 1.0", "30.0 ± 1.0", "71.0 ± 1.0", "31.0 ± 1.0", "72.0 ± 1.0",
