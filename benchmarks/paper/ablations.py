@@ -162,16 +162,17 @@ for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal"):
 # first 1.5M transitions of a paper-preset run), so both sides are measured alike while their folders are on disk.
 # On n48's seed 3, not 1 or 2: their folders were lost, and training seed 1 again from scratch did not give the same
 # run (validation at 100k 2.4 against the committed 1.6), so a retrain would have mixed two runs under one name.
-# Both go on to 1.3M, not 1.5M: 300k of overwriting (every turn so far came within 250k of it), what fits one
-# session at the ~240 transitions/s of the 2-core AMD EPYC it ran on (a larger -n resumes them further).
-SEED3_BUDGET = 1_300_000
+# Both go on to 1.2M, not 1.5M: 200k of overwriting (seed 0 turned at 1.2M, the 256-resource runs within 250k of
+# 1M), what fits one session at the ~195 transitions/s of the 2-core AMD EPYC they ran on; a larger budget here
+# resumes them further while their folders are on disk.
+SEED3_BUDGET = 1_200_000
 ABLATIONS["n48_s3"] = replace(ABLATIONS["n48"], note=f"{ABLATIONS['n48'].note}; training seed 3", seed=3)
 ABLATIONS["n48_buffer_1_5M_s3"] = replace(ABLATIONS["n48_buffer_1_5M"], note=(
-    f"{ABLATIONS['n48_buffer_1_5M'].note}; training seed 3 (from n48_s3, to 1.3M; beside n48_buffer_1M_s3)"),
+    f"{ABLATIONS['n48_buffer_1_5M'].note}; training seed 3 (from n48_s3, to 1.2M; beside n48_buffer_1M_s3)"),
     seed=3, budget=SEED3_BUDGET, start="n48_s3")
 ABLATIONS["n48_buffer_1M_s3"] = replace(grid(
-    "the grid's lead (n48) from its 1M checkpoint on to 1.3M with the paper's 1M buffer, which overwrites from 1M (a "
-    "paper-preset run's first 1.3M transitions); training seed 3 (from n48_s3; beside n48_buffer_1_5M_s3)",
+    "the grid's lead (n48) from its 1M checkpoint on to 1.2M with the paper's 1M buffer, which overwrites from 1M (a "
+    "paper-preset run's first 1.2M transitions); training seed 3 (from n48_s3; beside n48_buffer_1_5M_s3)",
     "n_resources:48", params=()), seed=3, budget=SEED3_BUDGET, start="n48_s3")
 
 _ORDER = list(ABLATIONS)
