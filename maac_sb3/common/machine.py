@@ -46,15 +46,17 @@ def machine_line() -> str:
 @functools.lru_cache(maxsize=None)
 def code_version() -> dict[str, Any] | None:
     """The code a run trains with: ``commit`` (the git HEAD of the checkout this package is imported from) and
-    ``dirty`` (uncommitted changes to tracked files), or None outside a git checkout (an installed wheel). Two runs
-    of one seed differ when the code between them changed how a draw or a sum falls, so the record says which.
-    Read once per process (a training calls it as it starts): the checkout may move on while it runs."""
+    ``dirty`` (uncommitted changes to tracked files), or None outside a git checkout of this package (an installed
+    wheel, even inside another repository). Two runs of one seed differ when the code between them changed how a
+    draw or a sum falls, so the record says which. Read once per process (a training calls it as it starts): the
+    checkout may move on while it runs."""
     import subprocess
 
     here = os.path.dirname(os.path.abspath(__file__))
     try:
         git = lambda *a: subprocess.run(["git", "-C", here, *a], capture_output=True, text=True,  # noqa: E731
                                         timeout=10, check=True).stdout.strip()
+        git("ls-files", "--error-unmatch", os.path.basename(__file__))  # this package's checkout, not one around it
         return {"commit": git("rev-parse", "HEAD"), "dirty": bool(git("status", "--porcelain", "--untracked-files=no"))}
     except (OSError, subprocess.SubprocessError):
         return None
