@@ -18,7 +18,7 @@ import csv
 from benchmarks.paper import common as C
 
 CONTROLLERS = ("CPFA", "DDSA")  # from the experiments' CSVs; MAAC's rows are measured here, over its training seeds
-MAAC_GROUP = "maac_semi"  # MAAC trained on semi-clustered, with its seed runs maac_semi_s1, maac_semi_s2
+MAAC_GROUP = "maac_semi"  # MAAC trained on semi-clustered, with its seed runs maac_semi_s3, maac_semi_s4
 PAPER = {"MAAC": "133.58 (+9.1 % / -11.3 %)", "CPFA": "73.89 (-21.9 % / -30.7 %)"}
 WHICH = C.WHICH
 

@@ -5,7 +5,7 @@
     python benchmarks/paper/reproduce.py --retrain maac_semi cpfa_semi   # only these runs
     python benchmarks/paper/reproduce.py --start-from maac_semi=n48 --retrain maac_semi   # on from a grid run
 
-Runs: maac_semi (with training seeds 1 and 2: maac_semi_s1, maac_semi_s2), maac_random, maac_clustered, maac_blocks
+Runs: maac_semi (with training seeds 3 and 4: maac_semi_s3, maac_semi_s4), maac_random, maac_clustered, maac_blocks
 (MAAC at the paper's scale, hours each on 2 cores; killed runs, and runs stopped with Ctrl-C before their budget,
 resume from their last checkpoint), cpfa_semi, cpfa_blocks (the full GA, minutes), ddsa. Training goes through
 ``python -m maac_sb3.train`` into runs/paper/ and the results are copied to benchmarks/paper/models/ with their

@@ -158,7 +158,7 @@ def test_trap_metrics_and_the_reactive_reference():
 
 def test_paper_runs_have_seed_runs_in_their_own_folders():
     seeds = [r for r in C.RUN_LIST if C.seed_group(r.name) == "maac_semi"]
-    assert [(r.name, r.seed) for r in seeds] == [("maac_semi", 0), ("maac_semi_s1", 1), ("maac_semi_s2", 2)]
+    assert [(r.name, r.seed) for r in seeds] == [("maac_semi", 0), ("maac_semi_s3", 3), ("maac_semi_s4", 4)]
     assert len({C.run_dir(r) for r in seeds}) == 3  # the zoo numbers runs per env: each seed needs its own -f
     assert all(r.env == "ForagingSemiClustered-v0" and r.budget is None for r in seeds)  # the preset's budget
 
@@ -218,15 +218,15 @@ def test_checkpoint_table_regenerates_from_the_committed_snapshots(tmp_path, mon
 
     monkeypatch.setattr(C, "MODELS", tmp_path / "models")
     monkeypatch.setattr(C, "RESULTS", tmp_path / "results")
-    (tmp_path / "models" / "maac_semi_s2").mkdir(parents=True)
+    (tmp_path / "models" / "maac_semi_s4").mkdir(parents=True)
     shutil.copyfile(C.ROOT / "benchmarks" / "paper" / "models" / "grid" / "n48_900000.pt",
-                    tmp_path / "models" / "maac_semi_s2" / "900000.pt")
+                    tmp_path / "models" / "maac_semi_s4" / "900000.pt")
     shutil.copyfile(C.ROOT / "benchmarks" / "paper" / "models" / "ddsa.zip", tmp_path / "models" / "ddsa.zip")
-    (tmp_path / "models" / "maac_semi_s2.json").write_text(json.dumps({"validation": [
+    (tmp_path / "models" / "maac_semi_s4.json").write_text(json.dumps({"validation": [
         {"transitions": 900_000, "collected": 100.8, "collected_ci95": 12.8}]}))
-    monkeypatch.setattr(sys, "argv", ["maac_checkpoints.py", "--run", "maac_semi_s2", "--episodes", "1"])
+    monkeypatch.setattr(sys, "argv", ["maac_checkpoints.py", "--run", "maac_semi_s4", "--episodes", "1"])
     K.main()
-    md = (tmp_path / "results" / "maac_semi_s2_checkpoints.md").read_text()
+    md = (tmp_path / "results" / "maac_semi_s4_checkpoints.md").read_text()
     assert "| 900,000 | 100.8 |" in md
 
 
@@ -374,14 +374,14 @@ def test_start_from_refuses_a_run_that_differs(tmp_path, seed, world, why):
 
 @pytest.fixture
 def two_seeds(tmp_path, monkeypatch):
-    """Two committed seeds of maac_semi (maac_semi, maac_semi_s1), each with its validation scores and two policy
+    """Two committed seeds of maac_semi (maac_semi, maac_semi_s3), each with its validation scores and two policy
     snapshots (from the committed grid snapshots), in a models folder of their own; 100-step test episodes."""
     import shutil
 
     monkeypatch.setattr(C, "MODELS", tmp_path)
     monkeypatch.setattr(C, "MAX_STEPS", 100)  # short test episodes: the same selection and arithmetic
     grid = C.ROOT / "benchmarks" / "paper" / "models" / "grid"
-    for name, best, last in (("maac_semi", "n48_900000", "n48_1000000"), ("maac_semi_s1", "n48_s1_700000",
+    for name, best, last in (("maac_semi", "n48_900000", "n48_1000000"), ("maac_semi_s3", "n48_s1_700000",
                                                                           "n48_s1_1000000")):
         (tmp_path / name).mkdir()
         marks = {int(best.rsplit("_", 1)[1]): best, int(last.rsplit("_", 1)[1]): last}
@@ -402,10 +402,10 @@ def test_headline_gives_maac_over_its_training_seeds(two_seeds):
     tmp_path = two_seeds
     rows = {(r["mode"], r["selection"]): r for r in H.maac_rows(1)}
     best = rows[("argmax", "best")]
-    assert best["runs"] == "maac_semi maac_semi_s1" and best["marks"] == "900000 700000"
+    assert best["runs"] == "maac_semi maac_semi_s3" and best["marks"] == "900000 700000"
     assert rows[("argmax", "last")]["marks"] == "1000000 1000000"
     per_seed = [C.evaluate_snapshot(tmp_path / n / f"{m}.pt", "ForagingSemiClustered-v0", 1).collected_at[0, -1]
-                for n, m in (("maac_semi", 900_000), ("maac_semi_s1", 700_000))]
+                for n, m in (("maac_semi", 900_000), ("maac_semi_s3", 700_000))]
     m, h = C.mean_ci(per_seed)
     assert best["ci_over"] == "seeds" and best["semi-clustered_mean"] == round(m, 2)
     assert best["semi-clustered_ci95"] == round(h, 2)
@@ -434,7 +434,7 @@ def test_experiments_give_maac_over_its_seeds_with_both_selections(two_seeds, mo
             row["semi-clustered_mean"]
         assert fig5[label]["seeds"] == "2" and fig5[label]["ci_over"] == "seeds"
     md = (two_seeds / "results" / "fig5.md").read_text()
-    assert "`maac_semi` at 900,000, `maac_semi_s1` at 700,000" in md
+    assert "`maac_semi` at 900,000, `maac_semi_s3` at 700,000" in md
 
 
 def test_grid_study_workers_take_the_rows_no_trial_holds(tmp_path):
