@@ -21,7 +21,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 
 @njit(fastmath=True)
-def _stages(p, pos, vel, held, res, blocks, site, visited, reports, obs, stage):
+def _stages(p, pos, vel, held, res, blocks, site, visited, reports, plan, obs, stage):
     """stage 0: distances; 1: + candidate compaction; 2: + observation writing."""
     N = pos.shape[1]
     M = res.shape[2]
@@ -40,8 +40,8 @@ def _stages(p, pos, vel, held, res, blocks, site, visited, reports, obs, stage):
         if stage >= 1:
             K._candidates(d2, s2, False, cand, ncand, dsh)
         if stage >= 2:
-            K._observe_world(p, 7, 3, w, pos, vel, held, res, blocks, site, visited, reports, 0, obs, tk_d, tk_i,
-                             d2, cand, ncand, dsh, dag)
+            K._observe_world(p, 7, 3, w, pos, vel, held, res, blocks, site, visited, reports, plan, 0, obs, tk_d,
+                             tk_i, d2, cand, ncand, dsh, dag)
         total += best[0] + ncand[0]
     return total
 
@@ -67,7 +67,7 @@ def main() -> None:
     for k in range(200):
         world.step(pool[k % 32])
     s = world.state
-    args = (world.params, s.pos, s.vel, s.held, s.res_xy, s.blocks, s.site, s.visited, s.reports, world.obs)
+    args = (world.params, s.pos, s.vel, s.held, s.res_xy, s.blocks, s.site, s.visited, s.reports, s.plan, world.obs)
     t_dist = per_env_us(lambda: _stages(*args, 0), B)
     t_cand = per_env_us(lambda: _stages(*args, 1), B)
     t_obs = per_env_us(lambda: _stages(*args, 2), B)

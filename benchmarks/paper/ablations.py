@@ -26,7 +26,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
 
     for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n48_spu200_mid n48_spu200_recruit n96_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
-    for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_len200_spu200; do
+    for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_plan n48_len200_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n48_buffer_1_5M --skip-evaluation  # on from n48's 1M (start)
     for n in n48_s3 n48_buffer_1_5M_s3 n48_buffer_1M_s3; do  # the buffer test again, on seed 3, with its pair
@@ -148,6 +148,12 @@ ABLATIONS = {
     "n24to256": grid("a resource count drawn per training episode, uniformly from 24 to 256 (world option "
                      "n_resources_min; each episode's layout is the one its count's world has), 4 rounds per 100 "
                      "transitions (n48's rate)", "n_resources:256", "n_resources_min:24", params=()),
+    # beyond the paper: a search plan (world option search_plan: each robot observes its next waypoint on a spiral of
+    # its own, DDSA's at 0.5 m track spacing), against the lead; a reactive script that follows it collects 159.7 on
+    # the test worlds, DDSA 134.5 (benchmarks/paper/search_plan_diagnostic.py)
+    "n48_plan": grid("the grid's lead (n48) plus the search plan (world option search_plan: each robot observes the "
+                     "offset to its next waypoint on DDSA's interleaved spirals at 0.5 m track spacing; tested with "
+                     "it too)", "n_resources:48", "search_plan:True", params=()),
     "n48_len200_spu200": grid("48 training resources, 200-step training episodes (the paper code's 48-resource run), "
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }

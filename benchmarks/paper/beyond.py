@@ -8,9 +8,9 @@ training seed; each seed contributes the policy snapshot of its best checkpoint 
 the test worlds. All of them trained once on semi-clustered and are tested, like CPFA (GA-tuned on semi-clustered)
 and DDSA, on the four test worlds: random, semi-clustered, clustered and random with 12 blocks, each with the
 paper's 256 resources and 1000-step episodes, and what the robots observe kept from training (site memory, the
-team map). A MAAC cell is the mean over its seeds with a 95 % CI over the seeds' means (Student t, so it holds
-the spread between seeds and, through each mean, the test episodes'); a group with one seed so far gives the CI
-over its test episodes and says so. Writes benchmarks/results/paper/beyond.{md,csv}.
+team map, the search plan). A MAAC cell is the mean over its seeds with a 95 % CI over the seeds' means (Student
+t, so it holds the spread between seeds and, through each mean, the test episodes'); a group with one seed so far
+gives the CI over its test episodes and says so. Writes benchmarks/results/paper/beyond.{md,csv}.
 """
 
 from __future__ import annotations
@@ -44,6 +44,8 @@ PRESETS = [
            "mid_episode_starts 0.5)"),
     Preset("+ drawn resource count, reference rate", "n24to256", "a resource count drawn per training episode from "
            "24 to 256 (world option n_resources_min) instead of 48, at n48's rate"),
+    Preset("+ search plan, reference rate", "n48_plan", "n48 plus the search plan (world option search_plan: the "
+           "offset to each robot's next waypoint on DDSA's spirals at 0.5 m spacing)"),
     Preset("+ site memory", "n48_spu200_site", "the centre plus site memory (world option site_memory)"),
     Preset("+ team map", "n48_spu200_team", "the centre plus the team map (world option team_map)"),
     Preset("+ annealed entropy", "n48_spu200_anneal", "the centre with alpha annealed from 0.01 to 0.001 over the "

@@ -396,6 +396,29 @@ def publish(run: Run) -> None:
             if not snapshot_path(run.name, mark).exists():
                 write_snapshot(run, mark, checkpoint, snapshot_path(run.name, mark), test_world_kwargs(env_kwargs))
     (MODELS / f"{run.name}.json").write_text(json.dumps(record, indent=1))
+    (MODELS / run.name / "progress.json").unlink(missing_ok=True)  # published: the record above replaces it
+
+
+def write_progress(run: Run) -> Path:
+    """The committed trace of a MAAC run still training (one that outlives its run folder): a policy snapshot of every
+    100k checkpoint so far (models/<name>/<transitions>.pt, which ``publish`` keeps) and models/<name>/progress.json
+    with its validation scores and manifest. Nothing reads it as a published run: that needs <name>.zip."""
+    from maac_sb3.common.evaluation import test_world_kwargs
+    from maac_sb3.harness.runs import trained_env_kwargs
+
+    folder = run_dir(run)
+    if run.algo != "maac" or not folder.is_dir():
+        raise SystemExit(f"{run.name}: no MAAC run folder at {_shown(folder)}")
+    test_world = test_world_kwargs(trained_env_kwargs(str(folder), run.env))
+    for mark, checkpoint in checkpoint_marks(run).items():
+        if not snapshot_path(run.name, mark).exists():
+            write_snapshot(run, mark, checkpoint, snapshot_path(run.name, mark), test_world)
+    manifest = json.loads((folder / "manifest.json").read_text()) if (folder / "manifest.json").exists() else {}
+    path = MODELS / base_name(run.name) / "progress.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"run": run.__dict__, "in_progress": True, "validation": validation_rows(folder),
+                                "manifest": manifest}, indent=1))
+    return path
 
 
 def record(name: str) -> dict:

@@ -75,12 +75,15 @@ def measure(model, episodes: int, deterministic: bool, **world) -> dict:
 
 class Reactive:
     """The reactive reference controller (module docstring), with SB3's ``predict``; seeded, for joint (B, N, D)
-    observations of the default observation layout."""
+    observations of ``config``'s layout (default: the default world's). In a world with ``search_plan`` a robot
+    that neither holds nor senses a resource heads for its plan's waypoint instead of a random move
+    (benchmarks/paper/search_plan_diagnostic.py)."""
 
-    def __init__(self, seed: int = 0):
+    def __init__(self, seed: int = 0, config=None):
         from mpe_foraging import ForagingConfig, ObservationLayout
 
-        self.layout = ObservationLayout.from_config(ForagingConfig())
+        self.config = config or ForagingConfig()
+        self.layout = ObservationLayout.from_config(self.config)
         self.rng = np.random.default_rng(seed)
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
@@ -90,7 +93,13 @@ class Reactive:
         sensing = nearest[..., 2] > 0
         dx = np.where(holding, -obs[..., 0], nearest[..., 0])
         dy = np.where(holding, -obs[..., 1], nearest[..., 1])
+        planned = L.plan.stop > L.plan.start
+        if planned:  # nothing held or sensed: on to the plan's waypoint
+            dx = np.where(holding | sensing, dx, obs[..., L.plan.start])
+            dy = np.where(holding | sensing, dy, obs[..., L.plan.start + 1])
         toward = np.where(np.abs(dx) >= np.abs(dy), np.where(dx > 0, 1, 2), np.where(dy > 0, 3, 4))
+        if planned:
+            return toward, state
         return np.where(holding | sensing, toward, self.rng.integers(1, 5, toward.shape)), state
 
 

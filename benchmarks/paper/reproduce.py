@@ -4,6 +4,7 @@
     python benchmarks/paper/reproduce.py --retrain          # first train (or resume) every run, then evaluate
     python benchmarks/paper/reproduce.py --retrain maac_semi cpfa_semi   # only these runs
     python benchmarks/paper/reproduce.py --start-from maac_semi=n48 --retrain maac_semi   # on from a grid run
+    python benchmarks/paper/reproduce.py --progress maac_semi_s3   # snapshots of a run still training, to commit
 
 Runs: maac_semi (with training seeds 3 and 4: maac_semi_s3, maac_semi_s4), maac_random, maac_clustered, maac_blocks
 (MAAC at the paper's scale, hours each on 2 cores; killed runs, and runs stopped with Ctrl-C before their budget,
@@ -39,9 +40,18 @@ def main() -> None:
                         "(benchmarks/paper/ablations.py) with the same preset, seed and world, e.g. maac_semi=n48: "
                         "its first transitions are the grid run's, and --retrain trains it on to its budget")
     p.add_argument("--episodes", type=int, default=C.EPISODES)
+    p.add_argument("--progress", nargs="+", metavar="RUN", help="commit-sized traces of MAAC runs still training "
+                   "(a policy snapshot of each 100k checkpoint so far and their validation scores, into "
+                   "benchmarks/paper/models/RUN/), so a lost run folder leaves them; then stop")
     p.add_argument("--train-only", action="store_true", help="train and publish the --retrain runs, then stop (a "
                    "queue of runs regenerates the experiments once, after)")
     args = p.parse_args()
+    if args.progress:
+        for name in args.progress:
+            if name not in C.RUNS:
+                raise SystemExit(f"reproduce.py: error: unknown run {name!r}; valid: {', '.join(C.RUNS)}")
+            print(f"{name}: {C._shown(C.write_progress(C.RUNS[name]))}")
+        return
     for pair in args.start_from:
         from benchmarks.paper import ablations as A
 

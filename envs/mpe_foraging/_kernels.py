@@ -22,7 +22,8 @@ P_R_COLL, P_R_DIS, P_R_HOLD, P_R_DEP, P_HOLD_MODE, P_SHARE = 13, 14, 15, 16, 17,
 P_MAX_STEPS, P_INTERVAL, P_SITE = 19, 20, 21
 P_TEAM, P_TEAM_CELL, P_HALF_SIZE = 22, 23, 24
 P_RECRUIT, P_RECRUIT_MIN, P_RECRUIT_DECAY, P_RECRUIT_AGE = 25, 26, 27, 28
-N_PARAMS = 29
+P_PLAN, P_PLAN_GAP, P_PLAN_HIT = 29, 30, 31
+N_PARAMS = 32
 TEAM_ENTRIES = 8  # the visited fraction of each of the 8 blocks of 3 x 3 map cells around an agent's own
 
 SENTINEL = np.float32(1.0e4)  # ground position of a resource that is carried or collected
@@ -39,6 +40,7 @@ CHUNK = 16  # worlds per parallel task
 SITE_RICHNESS_CAP = 20  # site memory counts the other sensed resources up to this (inside the observation bound)
 RECRUIT_FLOOR = 0.05  # a report of a rich site is gone once its strength exp(-decay x age) is below this
 TILE = 32  # resources per tile of the candidate compaction
+PLAN_MOVES_PER_STEP = 100_000  # a guard: no step consumes more search-plan moves than this (none comes close)
 
 # discrete actions: no-op, +x, -x, +y, -y (MPE)
 _DIRS = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.float32)
@@ -276,9 +278,72 @@ def mark_visited(p, pos, visited, idx):
                     _map_cell(pos[w, i, 1], p[P_HALF_SIZE], p[P_TEAM_CELL], G)] = 1
 
 
+@njit(inline="always")
+def _plan_move(plan, w, i, n_agents, gap):
+    """Consume agent i's next search-plan move: its waypoint moves ``gap`` along the current leg (N, E, S, W =
+    +y, +x, -y, -x); a finished leg turns to the next, a finished circuit starts the next. Robot r = i + 1 of n
+    drives legs of r, r, 2r, 2r moves in circuit 0 and 2r + (2j - 1) n, 2r + (2j - 1) n, 2r + 2jn, 2r + 2jn in
+    circuit j >= 1 (DDSA's interleaved square spirals). plan[w, i] = x, y, circuit, leg, moves done in the leg."""
+    leg = int(plan[w, i, 3])
+    if leg == 0:
+        plan[w, i, 1] += gap
+    elif leg == 1:
+        plan[w, i, 0] += gap
+    elif leg == 2:
+        plan[w, i, 1] -= gap
+    else:
+        plan[w, i, 0] -= gap
+    circuit = int(plan[w, i, 2])
+    r = i + 1
+    if circuit == 0:
+        length = r if leg < 2 else 2 * r
+    else:
+        length = 2 * r + (2 * circuit - 1) * n_agents if leg < 2 else 2 * r + 2 * circuit * n_agents
+    done = int(plan[w, i, 4]) + 1
+    if done >= length:
+        done = 0
+        leg += 1
+        if leg == 4:
+            leg = 0
+            circuit += 1
+    plan[w, i, 2] = np.float32(circuit)
+    plan[w, i, 3] = np.float32(leg)
+    plan[w, i, 4] = np.float32(done)
+
+
+@njit(inline="always")
+def _follow_plan(p, plan, w, i, n_agents, px, py):
+    """While agent i (at px, py) is within the hit radius of its waypoint, consume the next move; a waypoint
+    outside the agents' reach becomes the agent's own position, and that move is used up (DDSA's reference edge
+    rule, so a spiral that leaves the arena runs along its walls)."""
+    gap = p[P_PLAN_GAP]
+    hit2 = p[P_PLAN_HIT] * p[P_PLAN_HIT]
+    wall = p[P_WALL]
+    for _ in range(PLAN_MOVES_PER_STEP):
+        dx = plan[w, i, 0] - px
+        dy = plan[w, i, 1] - py
+        if dx * dx + dy * dy >= hit2:
+            return
+        _plan_move(plan, w, i, n_agents, gap)
+        if abs(plan[w, i, 0]) > wall or abs(plan[w, i, 1]) > wall:
+            plan[w, i, 0] = px
+            plan[w, i, 1] = py
+
+
+@njit(cache=True)
+def start_plans(p, plan, idx):
+    """Every agent of worlds ``idx`` at the start of its spiral: the first move out of the nest consumed."""
+    N = plan.shape[1]
+    for w in idx:
+        for i in range(N):
+            for c in range(5):
+                plan[w, i, c] = _Z
+            _plan_move(plan, w, i, N, p[P_PLAN_GAP])
+
+
 @njit(inline="always", fastmath=True)
-def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, reports, now, obs, tk_d,
-                   tk_i, d2, cand, ncand, dsh, dag):
+def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, reports, plan, now, obs,
+                   tk_d, tk_i, d2, cand, ncand, dsh, dag):
     """Write obs (N, D) of one world at step ``now`` from the candidate lists (resources carried since d2 was
     computed carry the sentinel and are skipped)."""
     N = pos.shape[1]
@@ -294,6 +359,8 @@ def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site
     use_team = p[P_TEAM] > _HALF
     o_rec = o_team + (TEAM_ENTRIES if use_team else 0)
     use_recruit = p[P_RECRUIT] > _HALF
+    o_plan = o_rec + (4 if use_recruit else 0)
+    use_plan = p[P_PLAN] > _HALF
     for i in range(N):
         for j in range(i, N):
             dx = pos[w, j, 0] - pos[w, i, 0]
@@ -369,9 +436,13 @@ def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site
         # the nearest report of a rich site that is still alive (ties by the reporting agent's index)
         if use_recruit:
             _observe_recruit(p, reports, w, now, px, py, obs[w, i], o_rec)
+        # the search plan: the offset to its next waypoint
+        if use_plan:
+            obs[w, i, o_plan] = plan[w, i, 0] - px
+            obs[w, i, o_plan + 1] = plan[w, i, 1] - py
 
 
-def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, visited, reports, counters, obs,
+def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, visited, reports, plan, counters, obs,
                    dmin):
     B = pos.shape[0]
     N = pos.shape[1]
@@ -393,18 +464,19 @@ def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, v
             for i in range(N):
                 dmin[w, i] = best[i]
             _candidates(d2, s2, share, cand, ncand, dsh)
-            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, reports,
+            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, reports, plan,
                            counters[w, 0], obs, tk_d, tk_i, d2, cand, ncand, dsh, dag)
 
 
 def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
-                pos, vel, held, res, res_status, blocks, site, visited, reports, contact_aa, contact_ab, counters,
-                collected_at, obs, rewards, done_flags, step_events):
+                pos, vel, held, res, res_status, blocks, site, visited, reports, plan, contact_aa, contact_ab,
+                counters, collected_at, obs, rewards, done_flags, step_events):
     """One step of every world, in place.
 
     site (B, N, 4) float32: each agent's last pick-up site x, y, known (0/1) and the other ground resources
     it sensed there. visited (B, G, G) uint8: the team map, 1 where an agent's centre has been this episode.
     reports (B, N, 4) float32: each agent's last report of a rich site: x, y, made (0/1), the step it was made.
+    plan (B, N, 5) float32: each agent's search plan: waypoint x, y, circuit, leg, moves done in the leg.
     counters (B, 6) int32: step, collected, pickups, agent_collisions, block_collisions, taken_at_start.
     done_flags (B, 2) bool: terminated, truncated. step_events (B, 2) int32: pick-ups, deposits this step.
     """
@@ -434,6 +506,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
     sense2 = p[P_SENSE] * p[P_SENSE]
     use_team = p[P_TEAM] > _HALF
     use_recruit = p[P_RECRUIT] > _HALF
+    use_plan = p[P_PLAN] > _HALF
     rich_min = p[P_RECRUIT_MIN]
     G = visited.shape[1]
     n_chunks = (B + CHUNK - 1) // CHUNK
@@ -534,6 +607,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                 if use_team:  # the team map: this agent has been here
                     visited[w, _map_cell(x, p[P_HALF_SIZE], p[P_TEAM_CELL], G),
                             _map_cell(y, p[P_HALF_SIZE], p[P_TEAM_CELL], G)] = 1
+                if use_plan:  # the search plan: a waypoint reached is passed
+                    _follow_plan(p, plan, w, i, N, x, y)
             # ---- deposit, then pick-up; both decided on the holding state at the start of the step ----
             n_dep = 0
             n_pick = 0
@@ -617,8 +692,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                             n_ab += 1
                     contact_ab[w, i, b] = touching
             # ---- observation on the new state; reward (eq. 5 and 6) ----
-            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, reports, now, obs,
-                           tk_d, tk_i, d2, cand, ncand, dsh, dag)
+            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, reports, plan, now,
+                           obs, tk_d, tk_i, d2, cand, ncand, dsh, dag)
             n_holding = 0
             for i in range(N):
                 if held[w, i] >= 0:

@@ -75,6 +75,9 @@ class ForagingConfig:
     recruitment: bool = False  # beyond the paper: each agent observes the nearest rich site any agent reported
     recruit_min_richness: int = 3  # a deposit reports its pick-up site when it sensed at least this many others there
     recruit_decay_per_step: float = 0.01  # a report's strength is exp(-this x its age); it is gone below 0.05
+    search_plan: bool = False  # beyond the paper: each agent observes its next waypoint on a spiral of its own
+    search_plan_gap_m: float = 0.5  # the spirals' track spacing (DDSA's interleaved spirals, at a sensing agent's g)
+    search_plan_hit_m: float = 0.25  # a waypoint this close counts as reached: the plan moves on
     # --- reward (paper eq. 5 and 6) -------------------------------------------------------------------
     r_coll: float = -3.0
     r_dis: float = -0.1  # per m: the paper's -0.5 per MPE unit of distance (1 unit = 5 m), as its code computes it
@@ -111,7 +114,7 @@ class ForagingConfig:
         positive = ("arena_half_size_m", "nest_radius_m", "resource_radius_m", "agent_radius_m",
                     "block_radius_m", "pile_spacing_m", "dt_s", "agent_mass_kg", "accel_m_s2",
                     "contact_margin_m", "max_speed_per_step_m", "sensing_radius_m", "block_region_half_m",
-                    "team_map_cell_m", "recruit_decay_per_step")
+                    "team_map_cell_m", "recruit_decay_per_step", "search_plan_gap_m", "search_plan_hit_m")
         for name in positive:
             if getattr(self, name) <= 0:
                 _fail(name, getattr(self, name), "must be > 0")
@@ -130,6 +133,9 @@ class ForagingConfig:
                   "team map has at most 256 x 256 cells per world")
         if self.recruit_min_richness > 20:  # the site's richness counts up to 20 (_kernels.SITE_RICHNESS_CAP)
             _fail("recruit_min_richness", self.recruit_min_richness, "must be <= 20, the most a site's richness counts")
+        if self.search_plan_gap_m <= self.search_plan_hit_m:
+            _fail("search_plan_gap_m", self.search_plan_gap_m, f"must exceed search_plan_hit_m="
+                  f"{self.search_plan_hit_m:g}: a next waypoint inside the hit radius would be passed at once")
         if not 0 <= self.mid_episode_starts <= 1:
             _fail("mid_episode_starts", self.mid_episode_starts, "must be in [0, 1] (a probability per episode)")
         if not 0 <= self.mid_episode_max_taken < 1:

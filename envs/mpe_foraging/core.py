@@ -64,6 +64,7 @@ class WorldState:
     site: np.ndarray  # (B, N, 4) float32: last pick-up site x, y, known, other resources sensed there
     visited: np.ndarray  # (B, G, G) uint8: the team map (team_map), 1 where an agent's centre has been; G = 1 when off
     reports: np.ndarray  # (B, N, 4) float32: each agent's last report of a rich site (recruitment): x, y, made, step
+    plan: np.ndarray  # (B, N, 5) float32: each agent's search plan (search_plan): waypoint x, y, circuit, leg, moves
     contact_aa: np.ndarray  # (B, N, N) bool, upper triangle used
     contact_ab: np.ndarray  # (B, N, K) bool
     counters: np.ndarray  # (B, 6) int32
@@ -82,6 +83,7 @@ class WorldState:
             site=np.zeros((B, N, 4), np.float32),
             visited=np.zeros((B, *(team_map_size(config),) * 2), np.uint8),
             reports=np.zeros((B, N, 4), np.float32),
+            plan=np.zeros((B, N, 5), np.float32),
             contact_aa=np.zeros((B, N, N), np.bool_),
             contact_ab=np.zeros((B, N, Kb), np.bool_),
             counters=np.zeros((B, len(COUNTERS)), np.int32),
@@ -149,6 +151,9 @@ def kernel_params(config: ForagingConfig) -> np.ndarray:
     p[K.P_RECRUIT_MIN] = config.recruit_min_richness
     p[K.P_RECRUIT_DECAY] = config.recruit_decay_per_step
     p[K.P_RECRUIT_AGE] = recruit_lifetime(config)
+    p[K.P_PLAN] = 1.0 if config.search_plan else 0.0
+    p[K.P_PLAN_GAP] = config.search_plan_gap_m
+    p[K.P_PLAN_HIT] = config.search_plan_hit_m
     return p
 
 
@@ -194,6 +199,9 @@ def reset_worlds(config: ForagingConfig, state: WorldState, layout_seeds, idx=No
                 state.counters[world, COUNTERS.index("taken_at_start")] = taken[w].sum()
     if config.team_map:  # where the agents start is where the team has been (the kernels' own cell rule)
         K.mark_visited(kernel_params(config), state.pos, state.visited, idx)
+    state.plan[idx] = 0.0
+    if config.search_plan:  # every spiral starts at the nest, its first move out consumed
+        K.start_plans(kernel_params(config), state.plan, idx)
     state.contact_aa[idx] = False
     state.contact_ab[idx] = False
     state.collected_at[idx] = -1
@@ -237,7 +245,8 @@ class ForagingWorld:
         """Recompute the observation of every world from the current state into the obs buffer."""
         s = self.state
         self._observe_kernel(self.params, self.layout.n_resources, self.layout.n_blocks, s.pos, s.vel, s.held,
-                             s.res_xy, s.blocks, s.site, s.visited, s.reports, s.counters, self.obs, self._dmin)
+                             s.res_xy, s.blocks, s.site, s.visited, s.reports, s.plan, s.counters, self.obs,
+                             self._dmin)
         return self.obs
 
     def check_actions(self, actions) -> np.ndarray:
@@ -275,7 +284,8 @@ class ForagingWorld:
         act_v = act if self.velocity_actions else self._no_velocity
         self._step_kernel(self.params, self.layout.n_resources, self.layout.n_blocks, self.velocity_actions,
                           act_d, act_v, s.pos, s.vel, s.held, s.res_xy, s.res_status, s.blocks, s.site, s.visited,
-                          s.reports, s.contact_aa, s.contact_ab, s.counters, s.collected_at, self.obs, self.rewards,
+                          s.reports, s.plan, s.contact_aa, s.contact_ab, s.counters, s.collected_at, self.obs,
+                          self.rewards,
                           self._done, self._events)
         return StepResult(self.obs, self.rewards, self._done[:, 0], self._done[:, 1], self._events[:, 0],
                           self._events[:, 1])

@@ -20,7 +20,11 @@ Agent i observes, in this order (metres, m/s, flags in {0, 1}):
 * ``recruit`` (4, only with ``recruitment``): the nearest site that any agent reported rich, as
   (dx, dy, present, strength): an agent that deposits a resource picked up where it sensed at least
   ``recruit_min_richness`` others reports that site; the report's strength is exp(-``recruit_decay_per_step`` x
-  its age in steps), and it is gone once that is below 0.05 (CPFA's pheromone, to be learned); zeros when none.
+  its age in steps), and it is gone once that is below 0.05 (CPFA's pheromone, to be learned); zeros when none;
+* ``plan`` (2, only with ``search_plan``): the offset (dx, dy) to its next waypoint on a square spiral of its own
+  out of the nest, DDSA's interleaved spirals with track spacing ``search_plan_gap_m``: a waypoint within
+  ``search_plan_hit_m`` of the agent is passed and the next one taken; one beyond the agents' reach becomes the
+  agent's own position and is passed at once (so a spiral that has left the arena runs along the walls).
 """
 
 from __future__ import annotations
@@ -39,6 +43,8 @@ TEAM_ENTRIES = 8  # the visited fraction of the 8 neighbouring blocks
 TEAM_NAMES = ("team_sw", "team_s", "team_se", "team_w", "team_e", "team_nw", "team_n", "team_ne")
 RECRUIT_ENTRIES = 4  # dx, dy, present, strength
 RECRUIT_NAMES = ("recruit_dx", "recruit_dy", "recruit_present", "recruit_strength")
+PLAN_ENTRIES = 2  # dx, dy to the next waypoint
+PLAN_NAMES = ("plan_dx", "plan_dy")
 
 
 @dataclass(frozen=True)
@@ -49,11 +55,12 @@ class ObservationLayout:
     site_memory: bool = False
     team_map: bool = False
     recruitment: bool = False
+    search_plan: bool = False
 
     @classmethod
     def from_config(cls, config: ForagingConfig) -> "ObservationLayout":
         return cls(config.n_agents, config.n_observed_resources, config.n_observed_blocks, config.site_memory,
-                   config.team_map, config.recruitment)
+                   config.team_map, config.recruitment, config.search_plan)
 
     # offsets ------------------------------------------------------------------------------------------
     @property
@@ -98,8 +105,13 @@ class ObservationLayout:
         return slice(start, start + (RECRUIT_ENTRIES if self.recruitment else 0))
 
     @property
+    def plan(self) -> slice:
+        start = self.recruit.stop
+        return slice(start, start + (PLAN_ENTRIES if self.search_plan else 0))
+
+    @property
     def dim(self) -> int:
-        return self.recruit.stop
+        return self.plan.stop
 
     # views --------------------------------------------------------------------------------------------
     def other_agents(self, obs: np.ndarray) -> np.ndarray:
@@ -127,4 +139,6 @@ class ObservationLayout:
             out += list(TEAM_NAMES)
         if self.recruitment:
             out += list(RECRUIT_NAMES)
+        if self.search_plan:
+            out += list(PLAN_NAMES)
         return out

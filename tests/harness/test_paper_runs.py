@@ -154,6 +154,13 @@ def test_trap_metrics_and_the_reactive_reference():
     obs[0, 2, L.resources][:3] = [0.4, 0.2, 1.0]  # one east: +x
     actions, _ = T.Reactive().predict(obs)
     assert actions.tolist() == [[2, 4, 1]]
+    # with the search plan, a robot that neither holds nor senses heads for its waypoint (here 2 m south)
+    cfg = ForagingConfig(search_plan=True)
+    L = ObservationLayout.from_config(cfg)
+    obs = np.zeros((1, 2, L.dim), np.float32)
+    obs[0, :, L.plan] = [[0.5, -2.0], [-1.0, 0.2]]
+    actions, _ = T.Reactive(config=cfg).predict(obs)
+    assert actions.tolist() == [[4, 2]]
 
 
 def test_paper_runs_have_seed_runs_in_their_own_folders():
@@ -171,12 +178,17 @@ def test_publish_snapshots_every_checkpoint_and_keeps_the_validation_scores(tmp_
     folder = C.run_dir(run)
     folder.mkdir(parents=True)
     model = small_model()
-    for steps in (99_996, 199_992):
-        model.save(folder / f"rl_model_{steps}_steps.zip")
+    model.save(folder / "rl_model_99996_steps.zip")
+    (folder / "validation.csv").write_text("timesteps,collected,collected_ci95,best,seconds\n99996,12.0,1.0,12.0,1\n")
+    # still training: its trace so far (reproduce.py --progress) is committed, but it is not a published run
+    progress = json.loads(C.write_progress(run).read_text())
+    assert progress["in_progress"] and progress["validation"][0]["collected"] == 12.0
+    assert (tmp_path / "models" / "maac_semi_s1" / "100000.pt").exists() and not C.available(run.name)
+    model.save(folder / "rl_model_199992_steps.zip")
     model.save(folder / f"{run.env}.zip")
     (folder / "validation.csv").write_text("timesteps,collected,collected_ci95,best,seconds\n"
                                            "99996,12.0,1.0,12.0,1\n199992,9.5,1.2,12.0,1\n")
-    C.publish(run)
+    C.publish(run)  # keeps the snapshot written while training, adds the rest; its record replaces progress.json
     assert sorted(p.name for p in (tmp_path / "models" / "maac_semi_s1").iterdir()) == ["100000.pt", "200000.pt"]
     assert C.record("maac_semi_s1")["validation"][0] == {"transitions": 100_000, "collected": 12.0,
                                                          "collected_ci95": 1.0}

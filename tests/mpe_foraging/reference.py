@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from maac_sb3.scripted.ddsa import LEG_DIRECTIONS, leg_length
 from mpe_foraging.config import ForagingConfig
 from mpe_foraging.core import WorldState
 
@@ -78,11 +79,34 @@ def recruit_entries(cfg: ForagingConfig, reports, now, xy) -> list[float]:
     return [reports[j, 0] - xy[0], reports[j, 1] - xy[1], 1.0, strength]
 
 
-def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks, site=None, visited=None, reports=None, now=0):
+def plan_move(cfg: ForagingConfig, plan, i) -> None:
+    """Consume agent i's next search-plan move in place (plan[i] = x, y, circuit, leg, moves done): DDSA's spiral
+    for robot i + 1 of n_agents, at track spacing search_plan_gap_m."""
+    circuit, leg, done = (int(v) for v in plan[i, 2:])
+    plan[i, :2] += cfg.search_plan_gap_m * LEG_DIRECTIONS[leg]
+    done += 1
+    if done >= int(leg_length(i + 1, cfg.n_agents, circuit, leg)):
+        done, leg = 0, leg + 1
+        if leg == 4:
+            leg, circuit = 0, circuit + 1
+    plan[i, 2:] = circuit, leg, done
+
+
+def follow_plan(cfg: ForagingConfig, plan, i, xy) -> None:
+    """Pass every waypoint of agent i within the hit radius of ``xy``; one out of reach becomes ``xy``."""
+    while np.linalg.norm(plan[i, :2] - xy) < cfg.search_plan_hit_m:
+        plan_move(cfg, plan, i)
+        if np.any(np.abs(plan[i, :2]) > cfg.wall_limit_m):
+            plan[i, :2] = xy
+
+
+def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks, site=None, visited=None, reports=None, now=0,
+            plan=None):
     """(N, D) observation and (N,) distance to the nearest ground resource (nan when none) of one world;
     ``site`` (N, 4): the agents' last pick-up sites (x, y, known, richness), observed with site_memory;
     ``visited`` (G, G): the team map, observed with team_map; ``reports`` (N, 4): the agents' reports of rich
-    sites (x, y, made, step), observed with recruitment at step ``now``."""
+    sites (x, y, made, step), observed with recruitment at step ``now``; ``plan`` (N, 5): the agents' search plans
+    (waypoint x, y, circuit, leg, moves), observed with search_plan."""
     N = cfg.n_agents
     rows = []
     ground = res_pos[:, 0] < SENTINEL / 2
@@ -123,7 +147,8 @@ def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks, site=None, vis
             mem = [site[i, 0] - pos[i, 0], site[i, 1] - pos[i, 1], 1.0, site[i, 3]] if known else [0.0] * 4
         team = team_fractions(cfg, visited, pos[i]) if cfg.team_map else []
         recruit = recruit_entries(cfg, reports, now, pos[i]) if cfg.recruitment else []
-        rows.append(np.concatenate([own, agents, resources.ravel(), blk.ravel(), mem, team, recruit]))
+        waypoint = list(plan[i, :2] - pos[i]) if cfg.search_plan else []
+        rows.append(np.concatenate([own, agents, resources.ravel(), blk.ravel(), mem, team, recruit, waypoint]))
     return np.array(rows), nearest
 
 
@@ -181,6 +206,11 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
         if cfg.team_map:  # every agent marks the cell it has moved to
             cells = map_cell(cfg, pos)
             s.visited[b, cells[:, 0], cells[:, 1]] = 1
+        plan = s.plan[b].astype(np.float64)
+        if cfg.search_plan:  # every agent passes the waypoints it has reached
+            for i in range(N):
+                follow_plan(cfg, plan, i, pos[i])
+        s.plan[b] = plan
         # deposit then pick-up, on the holding state at the start of the step
         held0 = s.held[b].copy()
         res = s.res_pos[b].astype(np.float64)
@@ -229,7 +259,7 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
                 n_ab += touching and not s.contact_ab[b, i, q]
                 s.contact_ab[b, i, q] = touching
         obs, nearest = observe(cfg, pos, vel, s.held[b], res, blocks, s.site[b].astype(np.float64), s.visited[b],
-                               s.reports[b].astype(np.float64), s.counters[b, 0] + 1)
+                               s.reports[b].astype(np.float64), s.counters[b, 0] + 1, plan)
         holding = s.held[b] >= 0
         H = holding.sum() if cfg.hold_reward == "holding" else n_pick
         dist = np.where(holding, np.linalg.norm(pos, axis=1), np.nan_to_num(nearest, nan=0.0))
@@ -261,5 +291,6 @@ def reference_observe(cfg: ForagingConfig, state: WorldState) -> np.ndarray:
     return np.array([observe(cfg, state.pos[b].astype(np.float64), state.vel[b].astype(np.float64), state.held[b],
                              state.res_pos[b].astype(np.float64), state.blocks[b].astype(np.float64),
                              state.site[b].astype(np.float64), state.visited[b],
-                             state.reports[b].astype(np.float64), state.counters[b, 0])[0]
+                             state.reports[b].astype(np.float64), state.counters[b, 0],
+                             state.plan[b].astype(np.float64))[0]
                      for b in range(state.n_worlds)])

@@ -47,6 +47,9 @@ BAD = {
     "recruitment": "on",
     "recruit_min_richness": 21,
     "recruit_decay_per_step": 0.0,
+    "search_plan": "spiral",
+    "search_plan_gap_m": 0.25,  # not more than the hit radius (0.25)
+    "search_plan_hit_m": -0.1,
     "r_coll": float("nan"),
     "r_dis": float("inf"),
     "r_hold": "5",

@@ -280,6 +280,43 @@ def test_recruitment_observes_the_nearest_live_report_of_a_rich_site():
     assert np.all(w.state.reports == 0) and make_config().recruitment is False  # off by default
 
 
+def test_search_plan_follows_each_robots_spiral_and_runs_along_walls():
+    # robot r = i + 1 of 2 drives circuit 0 as legs N, E, S, W of r, r, 2r, 2r moves of 1 m (DDSA's spirals)
+    w = scene([[3.0, -3.0], [-3.0, -3.0]], contact_force=0.0, search_plan=True, search_plan_gap_m=1.0)
+    L, s = w.layout, w.state
+    assert L.dim == L.blocks.stop + 2 and L.names()[-2:] == ["plan_dx", "plan_dy"]
+    w.reset([0])  # every spiral starts at the nest with its first move out taken: waypoint (0, 1)
+    np.testing.assert_allclose(s.plan[0, :, :2], [[0, 1], [0, 1]])
+    np.testing.assert_allclose(s.plan[0, :, 2:], [[0, 1, 0], [0, 0, 1]])  # robot 1's N leg (1 move) is done
+    np.testing.assert_allclose(w.obs[0, :, L.plan], [[0, 1] - s.pos[0, 0], [0, 1] - s.pos[0, 1]], atol=1e-6)
+
+    def visit(i, xy):  # put robot i within the hit radius (0.25 m) of xy and step once
+        s.pos[0, i] = xy
+        s.vel[0] = 0.0
+        run(w, NOOP)
+        return s.plan[0, i, :2].tolist()
+
+    s.pos[0, 1] = [-3.0, -3.0]
+    assert visit(0, [0.1, 0.9]) == [1.0, 1.0]  # reached: robot 1 turns east
+    assert visit(0, [0.0, 0.0]) == [1.0, 1.0]  # 1 m away: nothing happens
+    assert visit(0, [1.0, 1.2]) == [1.0, 0.0]  # then 2 moves south
+    assert visit(0, [1.0, 0.0]) == [1.0, -1.0]
+    assert visit(0, [1.0, -1.0]) == [0.0, -1.0]  # then 2 west
+    assert visit(0, [0.0, -1.0]) == [-1.0, -1.0]
+    assert visit(0, [-1.0, -1.0]) == [-1.0, 0.0]  # circuit 1 of robot 1 of 2: legs of 4, 4, 6, 6 moves
+    np.testing.assert_allclose(s.plan[0, 0, 2:], [1, 0, 1])
+    assert visit(1, [0.0, 1.0]) == [0.0, 2.0]  # robot 2: N leg of 2 moves
+    np.testing.assert_allclose(w.obs[0, 1, L.plan], [0.0, 1.0], atol=1e-6)
+    # out of reach: at the wall the waypoint becomes the robot's position, and the next move is taken from there
+    s.plan[0, 1] = [4.5, 4.5, 3, 1, 0]  # circuit 3, leg E of 2 x 2 + 5 x 2 = 14 moves
+    assert visit(1, [4.6, 4.6]) == [pytest.approx(4.6), pytest.approx(3.6)]  # E moves all fall outside: the
+    # leg's 14 moves are used up where it stands, then the S leg (16) starts from there
+    np.testing.assert_allclose(s.plan[0, 1, 2:], [3, 2, 1])
+    w.reset([0])
+    np.testing.assert_allclose(s.plan[0, :, :2], [[0, 1], [0, 1]])
+    assert make_config().search_plan is False and ForagingWorld(make_config(), 1).layout.dim == 50  # off by default
+
+
 # -------------------------------------------------------------------------------------------- reward
 def test_reward_hand_computed_empty_and_holding():
     # agent 0 empty, nearest resource 0.5 m away; agent 1 holding at 3 m from the nest; no contacts
@@ -431,6 +468,7 @@ def _compare(cfg, worlds=16, steps=120, seed=0):
             np.testing.assert_array_equal(w.state.contact_ab, s_ref.contact_ab)
             np.testing.assert_allclose(w.state.site, s_ref.site, atol=2e-5)
             np.testing.assert_array_equal(w.state.visited, s_ref.visited)
+            np.testing.assert_allclose(w.state.plan, s_ref.plan, atol=2e-5)
             np.testing.assert_allclose(w.state.pos, s_ref.pos, atol=2e-5)
             np.testing.assert_allclose(w.state.vel, s_ref.vel, atol=2e-4)
             np.testing.assert_allclose(_canonical(cfg, res.obs), _canonical(cfg, ref[1]), atol=5e-5)
@@ -453,7 +491,8 @@ def test_kernel_matches_reference_dense_with_blocks_and_sharing():
     # a small crowded world: many pick-ups, deposits, contacts and sensed blocks
     cfg = make_config(layout="clustered", n_resources=64, n_blocks=6, arena_half_size_m=2.4, nest_radius_m=0.3,
                       block_region_half_m=1.6, share_detections=True, site_memory=True, team_map=True,
-                      recruitment=True, recruit_min_richness=1, recruit_decay_per_step=0.1, max_steps=40,
+                      recruitment=True, recruit_min_richness=1, recruit_decay_per_step=0.1, search_plan=True,
+                      search_plan_gap_m=0.3, search_plan_hit_m=0.15, max_steps=40,
                       metrics_interval=10)
     picks, deps = _compare(cfg, worlds=8, steps=80)
     assert picks > 10 and deps > 0

@@ -17,7 +17,7 @@ def test_each_build_has_its_own_cache_entry(parallel, serial):
 
 
 @pytest.mark.parametrize("options", [dict(), dict(share_detections=True, n_blocks=12),
-                                     dict(site_memory=True, team_map=True, recruitment=True),
+                                     dict(site_memory=True, team_map=True, recruitment=True, search_plan=True),
                                      dict(action_mode="velocity")])
 def test_parallel_and_serial_kernels_step_the_same_rules(options):
     """From the same state, both builds make the same step up to float32 rounding (they are compiled apart, so not
