@@ -26,7 +26,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
 
     for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n48_spu200_mid n48_spu200_recruit n96_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
-    for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_plan n48_len200_spu200; do
+    for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_plan n48_plan_site n48_len200_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n48_buffer_1_5M --skip-evaluation  # on from n48's 1M (start)
     for n in n48_s3 n48_buffer_1_5M_s3 n48_buffer_1M_s3; do  # the buffer test again, on seed 3, with its pair
@@ -42,8 +42,8 @@ The same rows as trials of an optuna study, so that the queue spreads over machi
 one after another, as the loop above does.
 
 Then training seeds 1 and 2 of the rows that lead (``<row>_s1``, ``<row>_s2``: n48, n48_spu200,
-n48_spu200_site and n48_spu200_anneal so far; n48 also seed 3); the table adds each group's mean over its seeds,
-with a 95 % CI over the seeds.
+n48_spu200_site, n48_spu200_anneal and n48_plan so far; n48 also seed 3); the table adds each group's mean
+over its seeds, with a 95 % CI over the seeds.
 """
 
 from __future__ import annotations
@@ -154,11 +154,14 @@ ABLATIONS = {
     "n48_plan": grid("the grid's lead (n48) plus the search plan (world option search_plan: each robot observes the "
                      "offset to its next waypoint on DDSA's interleaved spirals at 0.5 m track spacing; tested with "
                      "it too)", "n_resources:48", "search_plan:True", params=()),
+    "n48_plan_site": grid("the search plan and site memory together (world options search_plan and site_memory): "
+                          "DDSA's plan and CPFA's site fidelity for the policy to combine, at n48's rate",
+                          "n_resources:48", "search_plan:True", "site_memory:True", params=()),
     "n48_len200_spu200": grid("48 training resources, 200-step training episodes (the paper code's 48-resource run), "
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }
 # training seeds 1 and 2 of the rows that lead, so a difference counts only beyond the spread between seeds
-for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal"):
+for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal", "n48_plan"):
     for _seed in (1, 2):
         ABLATIONS[f"{_base}_s{_seed}"] = replace(ABLATIONS[_base], note=f"{ABLATIONS[_base].note}; training seed "
                                                  f"{_seed}", seed=_seed)
