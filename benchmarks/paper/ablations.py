@@ -177,8 +177,9 @@ for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal", "n48_
 SEED3_BUDGET = 1_200_000
 ABLATIONS["n48_s3"] = replace(ABLATIONS["n48"], note=f"{ABLATIONS['n48'].note}; training seed 3", seed=3)
 ABLATIONS["n48_buffer_1_5M_s3"] = replace(ABLATIONS["n48_buffer_1_5M"], note=(
-    f"{ABLATIONS['n48_buffer_1_5M'].note}; training seed 3 (from n48_s3, to 1.2M; beside n48_buffer_1M_s3)"),
-    seed=3, budget=SEED3_BUDGET, start="n48_s3")
+    "the grid's lead (n48) from its 1M checkpoint on to 1.2M with a 1.5M-transition replay buffer (grown from n48's, "
+    "nothing overwritten); training seed 3 (from n48_s3; beside n48_buffer_1M_s3, the same with the paper's 1M "
+    "buffer)"), seed=3, budget=SEED3_BUDGET, start="n48_s3")
 ABLATIONS["n48_buffer_1M_s3"] = replace(grid(
     "the grid's lead (n48) from its 1M checkpoint on to 1.2M with the paper's 1M buffer, which overwrites from 1M (a "
     "paper-preset run's first 1.2M transitions); training seed 3 (from n48_s3; beside n48_buffer_1_5M_s3)",
