@@ -392,11 +392,16 @@ def publish(run: Run) -> None:
               "learning_curve": learning_curve(run)}
     if run.algo == "maac":
         record["validation"] = validation_rows(folder)
-        for mark, checkpoint in checkpoint_marks(run).items():
-            if not snapshot_path(run.name, mark).exists():
-                write_snapshot(run, mark, checkpoint, snapshot_path(run.name, mark), test_world_kwargs(env_kwargs))
+        write_snapshots(run, test_world_kwargs(env_kwargs))
     (MODELS / f"{run.name}.json").write_text(json.dumps(record, indent=1))
     (MODELS / run.name / "progress.json").unlink(missing_ok=True)  # published: the record above replaces it
+
+
+def write_snapshots(run: Run, test_world: dict) -> None:
+    """A policy snapshot of each of the run's 100k checkpoints not yet committed (models/<name>/<transitions>.pt)."""
+    for mark, checkpoint in checkpoint_marks(run).items():
+        if not snapshot_path(run.name, mark).exists():
+            write_snapshot(run, mark, checkpoint, snapshot_path(run.name, mark), test_world)
 
 
 def write_progress(run: Run) -> Path:
@@ -409,10 +414,7 @@ def write_progress(run: Run) -> Path:
     folder = run_dir(run)
     if run.algo != "maac" or not folder.is_dir():
         raise SystemExit(f"{run.name}: no MAAC run folder at {_shown(folder)}")
-    test_world = test_world_kwargs(trained_env_kwargs(str(folder), run.env))
-    for mark, checkpoint in checkpoint_marks(run).items():
-        if not snapshot_path(run.name, mark).exists():
-            write_snapshot(run, mark, checkpoint, snapshot_path(run.name, mark), test_world)
+    write_snapshots(run, test_world_kwargs(trained_env_kwargs(str(folder), run.env)))
     manifest = json.loads((folder / "manifest.json").read_text()) if (folder / "manifest.json").exists() else {}
     path = MODELS / base_name(run.name) / "progress.json"
     path.parent.mkdir(parents=True, exist_ok=True)
