@@ -26,8 +26,9 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
 
     for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n48_spu200_mid n48_spu200_recruit n96_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
-    for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_plan n48_plan_site n48_len200_spu200; do
+    for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_plan n48_plan_reward n48_plan_site; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
+    python benchmarks/paper/ablations.py --train n48_len200_spu200 --skip-evaluation
     python benchmarks/paper/ablations.py --train n48_buffer_1_5M --skip-evaluation  # on from n48's 1M (start)
     for n in n48_s3 n48_buffer_1_5M_s3 n48_buffer_1M_s3; do  # the buffer test again, on seed 3, with its pair
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
@@ -154,6 +155,10 @@ ABLATIONS = {
     "n48_plan": grid("the grid's lead (n48) plus the search plan (world option search_plan: each robot observes the "
                      "offset to its next waypoint on DDSA's interleaved spirals at 0.5 m track spacing; tested with "
                      "it too)", "n_resources:48", "search_plan:True", params=()),
+    "n48_plan_reward": grid("n48_plan with a reward for following the plan in training (world option r_plan 0.5: paid "
+                            "to a robot per waypoint it reaches while empty; the test world pays none): 100-step "
+                            "training episodes show little of the plan, and no other reward points at it",
+                            "n_resources:48", "search_plan:True", "r_plan:0.5", params=()),
     "n48_plan_site": grid("the search plan and site memory together (world options search_plan and site_memory): "
                           "DDSA's plan and CPFA's site fidelity for the policy to combine, at n48's rate",
                           "n_resources:48", "search_plan:True", "site_memory:True", params=()),

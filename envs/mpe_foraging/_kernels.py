@@ -22,8 +22,8 @@ P_R_COLL, P_R_DIS, P_R_HOLD, P_R_DEP, P_HOLD_MODE, P_SHARE = 13, 14, 15, 16, 17,
 P_MAX_STEPS, P_INTERVAL, P_SITE = 19, 20, 21
 P_TEAM, P_TEAM_CELL, P_HALF_SIZE = 22, 23, 24
 P_RECRUIT, P_RECRUIT_MIN, P_RECRUIT_DECAY, P_RECRUIT_AGE = 25, 26, 27, 28
-P_PLAN, P_PLAN_GAP, P_PLAN_HIT = 29, 30, 31
-N_PARAMS = 32
+P_PLAN, P_PLAN_GAP, P_PLAN_HIT, P_R_PLAN = 29, 30, 31, 32
+N_PARAMS = 33
 TEAM_ENTRIES = 8  # the visited fraction of each of the 8 blocks of 3 x 3 map cells around an agent's own
 
 SENTINEL = np.float32(1.0e4)  # ground position of a resource that is carried or collected
@@ -315,19 +315,24 @@ def _plan_move(plan, w, i, n_agents, gap):
 def _follow_plan(p, plan, w, i, n_agents, px, py):
     """While agent i (at px, py) is within the hit radius of its waypoint, consume the next move; a waypoint
     outside the agents' reach becomes the agent's own position, and that move is used up (DDSA's reference edge
-    rule, so a spiral that leaves the arena runs along its walls)."""
+    rule, so a spiral that leaves the arena runs along its walls). Returns the waypoints reached: the moves that
+    gave a new waypoint within reach (those used up at a wall do not count)."""
     gap = p[P_PLAN_GAP]
     hit2 = p[P_PLAN_HIT] * p[P_PLAN_HIT]
     wall = p[P_WALL]
+    reached = 0
     for _ in range(PLAN_MOVES_PER_STEP):
         dx = plan[w, i, 0] - px
         dy = plan[w, i, 1] - py
         if dx * dx + dy * dy >= hit2:
-            return
+            break
         _plan_move(plan, w, i, n_agents, gap)
         if abs(plan[w, i, 0]) > wall or abs(plan[w, i, 1]) > wall:
             plan[w, i, 0] = px
             plan[w, i, 1] = py
+        else:
+            reached += 1
+    return reached
 
 
 @njit(cache=True)
@@ -515,6 +520,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
         old = np.empty((N, 2), np.float32)
         held0 = np.empty(N, np.int64)
         overl = np.empty(N, np.float32)
+        plan_gain = np.empty(N, np.float32)
         dmin = np.empty(N, np.float32)
         tk_d = np.empty(max(n_obs_res, n_obs_blk, 1), np.float32)
         tk_i = np.empty(max(n_obs_res, n_obs_blk, 1), np.int64)
@@ -576,6 +582,8 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                             force[i, 1] += f * dy
             # ---- integrate: damping, speed cap, walls ----
             for i in range(N):
+                plan_gain[i] = _Z
+            for i in range(N):
                 vx = keep * vel[w, i, 0] + force[i, 0] * inv_m * dt
                 vy = keep * vel[w, i, 1] + force[i, 1] * inv_m * dt
                 sp = np.sqrt(vx * vx + vy * vy)
@@ -607,8 +615,10 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                 if use_team:  # the team map: this agent has been here
                     visited[w, _map_cell(x, p[P_HALF_SIZE], p[P_TEAM_CELL], G),
                             _map_cell(y, p[P_HALF_SIZE], p[P_TEAM_CELL], G)] = 1
-                if use_plan:  # the search plan: a waypoint reached is passed
-                    _follow_plan(p, plan, w, i, N, x, y)
+                if use_plan:  # the search plan: a waypoint reached is passed, and rewarded to an empty agent
+                    reached = _follow_plan(p, plan, w, i, N, x, y)
+                    if held0[i] < 0:
+                        plan_gain[i] = np.float32(reached)
             # ---- deposit, then pick-up; both decided on the holding state at the start of the step ----
             n_dep = 0
             n_pick = 0
@@ -707,7 +717,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                     dist = np.sqrt(dmin[i])
                 else:
                     dist = _Z
-                rewards[w, i] = p[P_R_COLL] * overl[i] + p[P_R_DIS] * dist + shared
+                rewards[w, i] = p[P_R_COLL] * overl[i] + p[P_R_DIS] * dist + shared + p[P_R_PLAN] * plan_gain[i]
             # ---- counters, checkpoints, episode end ----
             step = now
             counters[w, 0] = step

@@ -84,6 +84,7 @@ class ForagingConfig:
     r_hold: float = 5.0
     r_dep: float = 5.0
     hold_reward: str = "pickup"  # pickup: pick-up events (paper code); holding: agents holding (literal eq. 6)
+    r_plan: float = 0.0  # beyond the paper (training): to an agent, per search-plan waypoint it reaches while empty
 
     def __post_init__(self) -> None:
         if self.max_speed_per_step_m is None:
@@ -136,6 +137,10 @@ class ForagingConfig:
         if self.search_plan_gap_m <= self.search_plan_hit_m:
             _fail("search_plan_gap_m", self.search_plan_gap_m, f"must exceed search_plan_hit_m="
                   f"{self.search_plan_hit_m:g}: a next waypoint inside the hit radius would be passed at once")
+        if self.r_plan and not self.search_plan:
+            _fail("r_plan", self.r_plan, "must be 0 without search_plan (it rewards the plan's waypoints reached)")
+        if self.r_plan < 0:
+            _fail("r_plan", self.r_plan, "must be >= 0 (a reward for following the plan; 0 is off)")
         if not 0 <= self.mid_episode_starts <= 1:
             _fail("mid_episode_starts", self.mid_episode_starts, "must be in [0, 1] (a probability per episode)")
         if not 0 <= self.mid_episode_max_taken < 1:

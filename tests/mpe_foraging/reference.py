@@ -92,12 +92,17 @@ def plan_move(cfg: ForagingConfig, plan, i) -> None:
     plan[i, 2:] = circuit, leg, done
 
 
-def follow_plan(cfg: ForagingConfig, plan, i, xy) -> None:
-    """Pass every waypoint of agent i within the hit radius of ``xy``; one out of reach becomes ``xy``."""
+def follow_plan(cfg: ForagingConfig, plan, i, xy) -> int:
+    """Pass every waypoint of agent i within the hit radius of ``xy``; one out of reach becomes ``xy``. Returns
+    how many new waypoints within reach it gave (the waypoints reached, rewarded with r_plan)."""
+    reached = 0
     while np.linalg.norm(plan[i, :2] - xy) < cfg.search_plan_hit_m:
         plan_move(cfg, plan, i)
         if np.any(np.abs(plan[i, :2]) > cfg.wall_limit_m):
             plan[i, :2] = xy
+        else:
+            reached += 1
+    return reached
 
 
 def observe(cfg: ForagingConfig, pos, vel, held, res_pos, blocks, site=None, visited=None, reports=None, now=0,
@@ -207,12 +212,13 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
             cells = map_cell(cfg, pos)
             s.visited[b, cells[:, 0], cells[:, 1]] = 1
         plan = s.plan[b].astype(np.float64)
-        if cfg.search_plan:  # every agent passes the waypoints it has reached
+        held0 = s.held[b].copy()
+        plan_gain = np.zeros(N)
+        if cfg.search_plan:  # every agent passes the waypoints it has reached; an empty one is rewarded for them
             for i in range(N):
-                follow_plan(cfg, plan, i, pos[i])
+                plan_gain[i] = follow_plan(cfg, plan, i, pos[i]) * (held0[i] < 0)
         s.plan[b] = plan
         # deposit then pick-up, on the holding state at the start of the step
-        held0 = s.held[b].copy()
         res = s.res_pos[b].astype(np.float64)
         n_dep = n_pick = 0
         for i in range(N):
@@ -263,7 +269,7 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
         holding = s.held[b] >= 0
         H = holding.sum() if cfg.hold_reward == "holding" else n_pick
         dist = np.where(holding, np.linalg.norm(pos, axis=1), np.nan_to_num(nearest, nan=0.0))
-        rew = cfg.r_coll * overl + cfg.r_dis * dist + cfg.r_hold * H + cfg.r_dep * n_dep
+        rew = cfg.r_coll * overl + cfg.r_dis * dist + cfg.r_hold * H + cfg.r_dep * n_dep + cfg.r_plan * plan_gain
         s.pos[b], s.vel[b], s.res_pos[b] = pos, vel, res
         c = s.counters[b]
         c[0] += 1

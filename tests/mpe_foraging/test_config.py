@@ -55,6 +55,7 @@ BAD = {
     "r_hold": "5",
     "r_dep": None,
     "hold_reward": "always",
+    "r_plan": 0.5,  # without search_plan
 }
 
 
@@ -94,6 +95,9 @@ def test_defaults_follow_the_paper():
     assert c.max_speed_per_step_m == 0.2 and make_config(action_mode="velocity").max_speed_per_step_m == 0.17
     assert c.max_speed_m_s == pytest.approx(2.0)
     assert (c.r_coll, c.r_dis, c.r_hold, c.r_dep) == (-3.0, -0.1, 5.0, 5.0)
+    assert c.r_plan == 0.0  # beyond the paper, off
+    with pytest.raises(ConfigError, match="r_plan=-0.5.*>= 0"):
+        make_config(search_plan=True, r_plan=-0.5)
 
 
 def test_frozen_and_replace():

@@ -317,6 +317,31 @@ def test_search_plan_follows_each_robots_spiral_and_runs_along_walls():
     assert make_config().search_plan is False and ForagingWorld(make_config(), 1).layout.dim == 50  # off by default
 
 
+def test_plan_reward_pays_an_empty_robot_per_waypoint_reached_and_none_at_walls():
+    # no resource on the ground: an empty robot's reward is r_plan per waypoint reached, a holding one's only its
+    # distance to the nest (it passes its waypoints unrewarded)
+    w = scene([[3.0, -3.0], [-3.0, -3.0]], held=[-1, 0], contact_force=0.0, search_plan=True, search_plan_gap_m=1.0,
+              r_plan=0.5)
+    s = w.state
+    s.plan[0, 1] = [2.0, 2.0, 0, 0, 0]  # robot 2's first N leg (2 moves), at (2, 2)
+
+    def visit(xy0, xy1):
+        s.pos[0] = [xy0, xy1]
+        s.vel[0] = 0.0
+        return run(w, NOOP).rewards[0]
+
+    r = visit([0.1, 0.9], [2.1, 2.0])  # both reach their waypoints: (0, 1) -> (1, 1), (2, 2) -> (2, 3)
+    assert r[0] == pytest.approx(0.5) and r[1] == pytest.approx(R_DIS * np.hypot(2.1, 2.0), abs=1e-5)
+    np.testing.assert_allclose(s.plan[0, :, :2], [[1, 1], [2, 3]])
+    assert visit([0.0, 0.0], [-3.0, -3.0])[0] == 0.0  # 1 m from its waypoint: nothing
+    # at the wall: circuit 3's E leg of robot 1 of 2 (2 + 5 x 2 = 12 moves) falls outside and is used up unrewarded;
+    # the S leg's first move, back within reach, is the one waypoint reached
+    s.plan[0, 0] = [4.5, 4.5, 3, 1, 0]
+    assert visit([4.6, 4.6], [-3.0, -3.0])[0] == pytest.approx(0.5)
+    np.testing.assert_allclose(s.plan[0, 0], [4.6, 3.6, 3, 2, 1], atol=1e-5)
+    assert visit([4.6, 3.6], [-3.0, -3.0])[0] == pytest.approx(0.5)  # reached on the S leg: (4.6, 2.6)
+
+
 # -------------------------------------------------------------------------------------------- reward
 def test_reward_hand_computed_empty_and_holding():
     # agent 0 empty, nearest resource 0.5 m away; agent 1 holding at 3 m from the nest; no contacts
@@ -492,7 +517,7 @@ def test_kernel_matches_reference_dense_with_blocks_and_sharing():
     cfg = make_config(layout="clustered", n_resources=64, n_blocks=6, arena_half_size_m=2.4, nest_radius_m=0.3,
                       block_region_half_m=1.6, share_detections=True, site_memory=True, team_map=True,
                       recruitment=True, recruit_min_richness=1, recruit_decay_per_step=0.1, search_plan=True,
-                      search_plan_gap_m=0.3, search_plan_hit_m=0.15, max_steps=40,
+                      search_plan_gap_m=0.3, search_plan_hit_m=0.15, r_plan=0.5, max_steps=40,
                       metrics_interval=10)
     picks, deps = _compare(cfg, worlds=8, steps=80)
     assert picks > 10 and deps > 0
