@@ -26,7 +26,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
 
     for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n48_spu200_mid n48_spu200_recruit n96_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
-    for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_plan n48_plan_reward n48_plan_site; do
+    for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_plan n48_plan_reward n48_plan_demo n48_plan_site; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n48_len200_spu200 --skip-evaluation
     python benchmarks/paper/ablations.py --train n48_buffer_1_5M --skip-evaluation  # on from n48's 1M (start)
@@ -159,6 +159,12 @@ ABLATIONS = {
                             "to a robot per waypoint it reaches while empty; the test world pays none): 100-step "
                             "training episodes show little of the plan, and no other reward points at it",
                             "n_resources:48", "search_plan:True", "r_plan:0.5", params=()),
+    "n48_plan_demo": grid("n48_plan started from the reactive forager that follows the plan (MAAC option demonstrator "
+                          "'reactive': 200k of its transitions, in 1000-step episodes on 256 resources on training "
+                          "seeds, stored and cloned into the actors before the run's own; the first 4000 update "
+                          "rounds, 100k transitions, update the critic only)", "n_resources:48", "search_plan:True",
+                          params=("demonstrator:'reactive'", "demo_env_kwargs:dict(n_resources=256,max_steps=1000)",
+                                  "critic_warmup:4000")),
     "n48_plan_site": grid("the search plan and site memory together (world options search_plan and site_memory): "
                           "DDSA's plan and CPFA's site fidelity for the policy to combine, at n48's rate",
                           "n_resources:48", "search_plan:True", "site_memory:True", params=()),

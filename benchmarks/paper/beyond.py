@@ -48,6 +48,9 @@ PRESETS = [
            "offset to each robot's next waypoint on DDSA's spirals at 0.5 m spacing)"),
     Preset("+ search plan rewarded in training, reference rate", "n48_plan_reward", "n48_plan with the reward r_plan "
            "0.5 per waypoint reached while empty in its training world (not in the test world)"),
+    Preset("+ search plan, started from the reactive forager", "n48_plan_demo", "n48_plan whose actors are first "
+           "cloned from the reactive forager that follows the plan (MAAC option demonstrator), critic warmed up "
+           "for 4000 rounds"),
     Preset("+ search plan and site memory, reference rate", "n48_plan_site", "n48 plus the search plan and site "
            "memory (world options search_plan and site_memory)"),
     Preset("+ site memory", "n48_spu200_site", "the centre plus site memory (world option site_memory)"),

@@ -15,10 +15,10 @@ and by sampling, beside CPFA and DDSA, on ForagingSemiClustered-v0's test worlds
 * `longest rest`: the longest run of consecutive resting steps of any robot, in steps;
 * `free & sensing`: robot-steps with nothing held and at least one resource in sensing range.
 
-A reactive reference controller runs beside them, with MAAC's discrete actions and speed: a robot holding a
-resource heads home, one that senses a resource heads for the nearest, each along the axis of the larger offset;
-one that does neither takes a uniformly random move each step. It is deterministic wherever a MAAC robot traps
-itself, and never does.
+A reactive reference controller runs beside them (maac_sb3/scripted/reactive.py), with MAAC's discrete actions and
+speed: a robot holding a resource heads home, one that senses a resource heads for the nearest, each along the axis
+of the larger offset; one that does neither takes a uniformly random move each step. It is deterministic wherever
+a MAAC robot traps itself, and never does.
 
 The evaluator reads the world's state (the controllers never do). Writes benchmarks/results/paper/maac_traps.{md,csv}.
 """
@@ -29,6 +29,7 @@ import numpy as np
 
 from benchmarks.paper import ablations as A
 from benchmarks.paper import common as C
+from maac_sb3.scripted.reactive import Reactive
 
 ENV_ID = "ForagingSemiClustered-v0"
 WINDOW, EVERY, RADIUS_M, REST_M = 50, 10, 0.3, 0.005
@@ -71,36 +72,6 @@ def measure(model, episodes: int, deterministic: bool, **world) -> dict:
     return {"collected": float(np.mean([i["collected"] for i in infos])), "trapped_pct": 100 * float(trapped),
             "at_rest_pct": 100 * rest / steps, "noop_at_rest_pct": 100 * noop / max(rest, 1) if discrete else None,
             "longest_rest": longest, "free_sensing_pct": 100 * free_sensing / steps}
-
-
-class Reactive:
-    """The reactive reference controller (module docstring), with SB3's ``predict``; seeded, for joint (B, N, D)
-    observations of ``config``'s layout (default: the default world's). In a world with ``search_plan`` a robot
-    that neither holds nor senses a resource heads for its plan's waypoint instead of a random move
-    (benchmarks/paper/search_plan_diagnostic.py)."""
-
-    def __init__(self, seed: int = 0, config=None):
-        from mpe_foraging import ForagingConfig, ObservationLayout
-
-        self.config = config or ForagingConfig()
-        self.layout = ObservationLayout.from_config(self.config)
-        self.rng = np.random.default_rng(seed)
-
-    def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        L = self.layout
-        nearest = L.sensed_resources(obs)[..., 0, :]
-        holding = obs[..., L.own_holding] > 0.5
-        sensing = nearest[..., 2] > 0
-        dx = np.where(holding, -obs[..., 0], nearest[..., 0])
-        dy = np.where(holding, -obs[..., 1], nearest[..., 1])
-        planned = L.plan.stop > L.plan.start
-        if planned:  # nothing held or sensed: on to the plan's waypoint
-            dx = np.where(holding | sensing, dx, obs[..., L.plan.start])
-            dy = np.where(holding | sensing, dy, obs[..., L.plan.start + 1])
-        toward = np.where(np.abs(dx) >= np.abs(dy), np.where(dx > 0, 1, 2), np.where(dy > 0, 3, 4))
-        if planned:
-            return toward, state
-        return np.where(holding | sensing, toward, self.rng.integers(1, 5, toward.shape)), state
 
 
 def grid_models() -> list[tuple[str, object, dict]]:

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from benchmarks.paper import common as C
-from benchmarks.paper.maac_traps import Reactive
+from maac_sb3.scripted.reactive import Reactive
 from maac_sb3.common.seeds import VALIDATION_EPISODES, validation_seeds
 
 GAPS_M = (0.5, 0.75, 1.0, 1.25, 1.5)

@@ -8,6 +8,7 @@ docs/maac.md maps every equation to the line that computes it.
 from __future__ import annotations
 
 import contextlib
+import warnings
 from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
@@ -17,10 +18,12 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
+from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from maac_sb3.common.contract import EnvContractError, check_spaces
 from maac_sb3.common.perf import flush_denormals, keep_freed_memory
 from maac_sb3.maac.buffers import MAACReplayBuffer, MAACReplayBufferSamples
+from maac_sb3.maac.demonstrations import DEMONSTRATORS
 from maac_sb3.maac.policies import (BatchMoments, MAACPolicy, PolicySample, actor_parameters_per_agent_clip,
                                     attention_entropy, batch_moments, sample_actions)
 from mpe_foraging.lookup import world_of, world_record
@@ -80,6 +83,16 @@ class MAAC(OffPolicyAlgorithm):
         ``"expected"``: the exact expectation over all actions, using ``all_q``
     :param uniform_warmup: act uniformly at random before ``learning_starts`` (SB3's habit); the reference
         acts with its untrained policies from the start (False)
+    :param demonstrator: None (reference): start from random actors; a name of
+        :data:`maac_sb3.maac.demonstrations.DEMONSTRATORS` (``"reactive"``): before its first own transition the
+        model stores ``demo_transitions`` of the demonstrator's transitions and clones its actors from them
+        (beyond the paper; :mod:`maac_sb3.maac.demonstrations`)
+    :param demo_transitions: the demonstrator's transitions (they do not count as the model's timesteps)
+    :param demo_epochs: passes of behaviour cloning over them
+    :param demo_env_kwargs: None: the demonstrations run in the training env; a dict of foraging-world fields:
+        in a ForagingVecEnv of the same size whose world is the training env's with these changed (e.g.
+        ``dict(n_resources=256, max_steps=1000)``: the states a long episode reaches), seeded as the training env
+    :param critic_warmup: the first this many update rounds update the critic (and its target) only (0: none)
     :param bf16: run the forward passes of the update under bfloat16 autocast (CPU AMX); off by default
     :param flush_denormals: treat floats below 1.2e-38 as zero in every torch thread while updating (on by
         default; see maac_sb3/common/perf.py: without it the critic's decaying weights slow rounds ~8x)
@@ -127,6 +140,11 @@ class MAAC(OffPolicyAlgorithm):
         scale_encoder_grads: bool = True,
         policy_gradient: str = "sampled",
         uniform_warmup: bool = False,
+        demonstrator: str | None = None,
+        demo_transitions: int = 200_000,
+        demo_epochs: int = 10,
+        demo_env_kwargs: dict[str, Any] | None = None,
+        critic_warmup: int = 0,
         bf16: bool = False,
         flush_denormals: bool = True,
         replay_buffer_class: type[MAACReplayBuffer] | None = None,
@@ -161,6 +179,12 @@ class MAAC(OffPolicyAlgorithm):
         self.scale_encoder_grads = scale_encoder_grads
         self.policy_gradient = policy_gradient
         self.uniform_warmup = uniform_warmup
+        self.demonstrator = demonstrator
+        self.demo_transitions = demo_transitions
+        self.demo_epochs = demo_epochs
+        self.demo_env_kwargs = demo_env_kwargs
+        self.critic_warmup = critic_warmup
+        self.demo_accuracy: float | None = None  # set once the demonstrations have been cloned
         self.bf16 = bf16
         self.flush_denormals = flush_denormals
         self._pending_rounds = 0
@@ -184,6 +208,13 @@ class MAAC(OffPolicyAlgorithm):
             ("gradient_steps", self.gradient_steps, self.steps_per_update is None or self.gradient_steps >= 1,
              "an int >= 1 when steps_per_update is set (rounds per trigger; -1 needs steps_per_update=None)"),
             ("policy_max_grad_norm", self.policy_max_grad_norm, self.policy_max_grad_norm > 0, "a float > 0"),
+            ("demonstrator", self.demonstrator, self.demonstrator is None or self.demonstrator in DEMONSTRATORS,
+             f"None or one of {tuple(DEMONSTRATORS)}"),
+            ("demo_transitions", self.demo_transitions, int(self.demo_transitions) >= 1, "an int >= 1"),
+            ("demo_epochs", self.demo_epochs, int(self.demo_epochs) >= 1, "an int >= 1"),
+            ("demo_env_kwargs", self.demo_env_kwargs, self.demo_env_kwargs is None
+             or isinstance(self.demo_env_kwargs, dict), "None or a dict of foraging-world fields"),
+            ("critic_warmup", self.critic_warmup, int(self.critic_warmup) >= 0, "an int >= 0 (update rounds)"),
             ("critic_max_grad_norm", self.critic_max_grad_norm,
              self.critic_max_grad_norm is None or self.critic_max_grad_norm > 0, "None or a float > 0"),
         ]
@@ -256,9 +287,10 @@ class MAAC(OffPolicyAlgorithm):
         else:
             self._update_learning_rate(optimizers)
         stats: dict[str, list[float]] = {}
-        for _ in range(gradient_steps):
+        for k in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-            for key, value in self.update_round(data).items():
+            policies = self._n_updates + k >= getattr(self, "critic_warmup", 0)
+            for key, value in self.update_round(data, policies=policies).items():
                 stats.setdefault(key, []).append(value)
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
@@ -378,19 +410,54 @@ class MAAC(OffPolicyAlgorithm):
             for net, target_net in ((self.critic, self.critic_target), (self.actor, self.actor_target)):
                 th._foreach_lerp_(list(target_net.parameters()), list(net.parameters()), self.tau)
 
-    def update_round(self, data: MAACReplayBufferSamples) -> dict[str, float]:
-        """One reference round on one sample: critic update, policy update, target update (docs/reference.md §1.3)."""
+    def update_round(self, data: MAACReplayBufferSamples, policies: bool = True) -> dict[str, float]:
+        """One reference round on one sample: critic update, policy update, target update (docs/reference.md §1.3).
+        ``policies=False`` (the rounds of ``critic_warmup``) leaves the policies and their targets as they are."""
         batch = self.prepare_batch(data)
         stats = self.critic_update(batch)
-        stats.update(self.policy_update(batch))
-        self.update_targets()
+        if policies:
+            stats.update(self.policy_update(batch))
+            self.update_targets()
+        else:
+            with th.no_grad():
+                th._foreach_lerp_(list(self.critic_target.parameters()), list(self.critic.parameters()), self.tau)
         return stats
+
+    def demonstrate(self) -> None:
+        """Store the demonstrator's transitions and clone the actors from them (``demonstrator``; once per model,
+        before its first own transition). :mod:`maac_sb3.maac.demonstrations`."""
+        from maac_sb3.maac import demonstrations
+
+        if self._vec_normalize_env is not None:
+            raise EnvContractError("demonstrator does not work under VecNormalize: the demonstrations would be "
+                                   "stored unnormalised")
+        env = self.env
+        while isinstance(env, VecEnvWrapper):  # the bare env: a VecMonitor would log the demonstrations' episodes
+            env = env.venv
+        if self.demo_env_kwargs:
+            env = demonstrations.demo_env(env, self.demo_env_kwargs, seed=self.seed)
+        demo = demonstrations.make_demonstrator(self.demonstrator, env, seed=self.seed or 0)
+        obs, actions = demonstrations.collect(env, demo, int(self.demo_transitions), self.replay_buffer)
+        self.demo_accuracy = demonstrations.clone_actors(
+            self.actor, self.actor_target, obs, actions, int(self.demo_epochs), self.batch_size,
+            self.lr_schedule(1.0), seed=self.seed or 0)
+        self._last_obs = None  # learn resets the env: the demonstrations' episodes are not the model's
+        if self.verbose:
+            print(f"Demonstrations: {len(obs) * self.n_agents} agent-steps of {self.demonstrator!r} stored and "
+                  f"cloned ({self.demo_accuracy:.1%} of the last pass's actions by argmax)")
 
     def learn(self: SelfMAAC, total_timesteps: int, callback: MaybeCallback = None, log_interval: int = 4,
               tb_log_name: str = "MAAC", reset_num_timesteps: bool = True, progress_bar: bool = False) -> SelfMAAC:
-        return super().learn(total_timesteps=total_timesteps, callback=callback, log_interval=log_interval,
-                             tb_log_name=tb_log_name, reset_num_timesteps=reset_num_timesteps,
-                             progress_bar=progress_bar)
+        with warnings.catch_warnings():
+            if getattr(self, "demonstrator", None) and self.demo_accuracy is None and self.num_timesteps == 0:
+                self.demonstrate()
+                reset_num_timesteps = True
+                # SB3 cuts the demonstrations' last trajectory where the model's own begin; MAACReplayBuffer keeps
+                # that transition's true next observation (buffers.py), so SB3's warning about it does not apply
+                warnings.filterwarnings("ignore", message="The last trajectory in the replay buffer will be truncated")
+            return super().learn(total_timesteps=total_timesteps, callback=callback, log_interval=log_interval,
+                                 tb_log_name=tb_log_name, reset_num_timesteps=reset_num_timesteps,
+                                 progress_bar=progress_bar)
 
     @classmethod
     def load(cls, path, env: GymEnv | None = None, device: th.device | str = "auto", custom_objects=None,

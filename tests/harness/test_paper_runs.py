@@ -137,6 +137,7 @@ def test_trap_metrics_and_the_reactive_reference():
     import numpy as np
 
     from benchmarks.paper import maac_traps as T
+    from maac_sb3.scripted import Reactive
     from mpe_foraging import ForagingConfig, ObservationLayout
 
     class Still:  # always no-op: trapped and at rest the whole episode
@@ -152,14 +153,14 @@ def test_trap_metrics_and_the_reactive_reference():
     obs[0, 0, L.own_holding] = 1
     obs[0, 1, L.resources][:3] = [0.1, -0.3, 1.0]  # a sensed resource south: heads south (-y)
     obs[0, 2, L.resources][:3] = [0.4, 0.2, 1.0]  # one east: +x
-    actions, _ = T.Reactive().predict(obs)
+    actions, _ = Reactive().predict(obs)
     assert actions.tolist() == [[2, 4, 1]]
     # with the search plan, a robot that neither holds nor senses heads for its waypoint (here 2 m south)
     cfg = ForagingConfig(search_plan=True)
     L = ObservationLayout.from_config(cfg)
     obs = np.zeros((1, 2, L.dim), np.float32)
     obs[0, :, L.plan] = [[0.5, -2.0], [-1.0, 0.2]]
-    actions, _ = T.Reactive(config=cfg).predict(obs)
+    actions, _ = Reactive(config=cfg).predict(obs)
     assert actions.tolist() == [[4, 2]]
 
 

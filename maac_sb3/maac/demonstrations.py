@@ -1,0 +1,113 @@
+"""Starting MAAC from a demonstrator: its transitions in the replay buffer, the actors cloned from its actions.
+
+Beyond the paper and off by default (``MAAC(demonstrator=None)``). With ``demonstrator="reactive"`` a new model,
+before its first transition of its own:
+
+1. runs the demonstrator (:mod:`maac_sb3.scripted.reactive`) in its training env (or, with ``demo_env_kwargs``,
+   in that world with some fields changed: e.g. the test world's 256 resources and 1000-step episodes, whose
+   states 100-step training episodes never reach) for ``demo_transitions`` transitions and stores them in the
+   replay buffer, as its own would be stored (so the critic learns from them);
+2. fits every actor to the demonstrator's actions on those observations by cross-entropy (behaviour cloning),
+   ``demo_epochs`` passes in batches of the model's ``batch_size``, with the actors' BatchNorm in training mode so
+   that the running statistics that the rollouts normalise with are the demonstrations'; the target actors get
+   the cloned weights;
+3. then trains as MAAC does, the first ``critic_warmup`` update rounds updating the critic only, so that the
+   policy gradient does not move the cloned actors along an untrained critic.
+
+The demonstrations do not count as the model's timesteps (its budget is its own experience; SB3's
+``learning_starts`` too counts the model's own steps). The cloning's accuracy on its last pass is kept as
+``model.demo_accuracy`` (saved in the zip; a loaded or resumed model does not demonstrate again).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch as th
+import torch.nn.functional as F
+
+#: demonstrators by name: (module, class); each is built as ``cls(seed=..., config=<the env's ForagingConfig>)``
+DEMONSTRATORS = {"reactive": ("maac_sb3.scripted.reactive", "Reactive")}
+
+
+def make_demonstrator(name: str, env, seed: int = 0):
+    """The demonstrator ``name`` for the foraging world behind ``env``."""
+    import importlib
+
+    from mpe_foraging.lookup import world_of
+
+    module, cls = DEMONSTRATORS[name]
+    config = world_of(env)
+    if config is None:
+        raise ValueError(f"demonstrator={name!r} drives the foraging world; env {env!r} has none behind it")
+    return getattr(importlib.import_module(module), cls)(seed=seed, config=config)
+
+
+def demo_env(env, world_kwargs: dict, seed: int | None = None):
+    """A ForagingVecEnv as large as ``env`` whose world is ``env``'s with ``world_kwargs`` changed, seeded as a
+    training env with ``seed`` is; its observations and actions must be ``env``'s (the robots unchanged)."""
+    from maac_sb3.common.vec_env import ForagingVecEnv
+    from mpe_foraging.lookup import world_of
+
+    config = world_of(env)
+    if config is None:
+        raise ValueError(f"demo_env_kwargs={world_kwargs!r} changes the foraging world; env {env!r} has none")
+    out = ForagingVecEnv(env.num_envs, config=config.replace(**world_kwargs), seed=seed)
+    if out.observation_space != env.observation_space or out.action_space != env.action_space:
+        raise ValueError(f"demo_env_kwargs={world_kwargs!r} changes what the robots observe or do "
+                         f"({out.observation_space} against the training env's {env.observation_space}): "
+                         "change the world around them only (resources, layout, episode length)")
+    return out
+
+
+def collect(env, demonstrator, n_transitions: int, replay_buffer) -> tuple[np.ndarray, np.ndarray]:
+    """Run ``demonstrator`` in ``env`` (a VecEnv) for at least ``n_transitions`` transitions (whole vector steps),
+    adding each to ``replay_buffer`` as SB3's ``_store_transition`` does (an episode's last transition with its
+    terminal observation). Returns the observations (T, N, D) and the demonstrator's actions (T, N)."""
+    obs = env.reset()
+    state, start = None, np.ones(env.num_envs, bool)
+    all_obs, all_actions = [], []
+    for _ in range(-(-n_transitions // env.num_envs)):
+        actions, state = demonstrator.predict(obs, state=state, episode_start=start, deterministic=True)
+        actions = np.asarray(actions)
+        new_obs, rewards, dones, infos = env.step(actions)
+        next_obs = np.array(new_obs, copy=True)
+        for i in np.flatnonzero(dones):
+            if infos[i].get("terminal_observation") is not None:
+                next_obs[i] = infos[i]["terminal_observation"]
+        replay_buffer.add(obs, next_obs, actions, rewards, dones, infos)
+        all_obs.append(obs)
+        all_actions.append(actions)
+        obs, start = new_obs, dones
+    return np.concatenate(all_obs), np.concatenate(all_actions)
+
+
+def clone_actors(actor, actor_target, obs: np.ndarray, actions: np.ndarray, epochs: int, batch_size: int,
+                 learning_rate: float, seed: int = 0) -> float:
+    """Fit ``actor`` (:class:`MAACActor`) to ``actions`` (T, N) on ``obs`` (T, N, D) by cross-entropy, each agent
+    its own; copy the result into ``actor_target``. Returns the share of the last epoch's actions it predicted by
+    argmax."""
+    gen = th.Generator().manual_seed(seed)
+    x = th.as_tensor(obs, dtype=th.float32).transpose(0, 1).contiguous()  # (N, T, D)
+    y = th.as_tensor(actions, dtype=th.int64).T.contiguous()  # (N, T)
+    n = x.shape[1]
+    optimizer = th.optim.Adam(actor.parameters(), lr=learning_rate)
+    actor.train(True)
+    hits = 0
+    for _ in range(epochs):
+        order = th.randperm(n, generator=gen)
+        hits = 0
+        for start in range(0, n, batch_size):
+            idx = order[start:start + batch_size]
+            if len(idx) < 2:  # BatchNorm needs two rows
+                continue
+            logits = actor(x[:, idx])
+            loss = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), y[:, idx].reshape(-1),
+                                   reduction="sum") / len(idx)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            hits += int((logits.argmax(-1) == y[:, idx]).sum())
+    with th.no_grad():
+        for target, source in zip(actor_target.parameters(), actor.parameters()):
+            target.copy_(source)
+    return hits / (n * y.shape[0])
