@@ -26,9 +26,10 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
 
     for n in n48_spu200 n256_spu200 n48_spu200_site n24_spu200 n48_spu200_mid n48_spu200_recruit n96_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
-    for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_plan n48_plan_reward n48_plan_demo n48_plan_site; do
+    for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_plan n48_plan_reward n48_plan_demo; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
-    python benchmarks/paper/ablations.py --train n48_len200_spu200 --skip-evaluation
+    for n in n48_plan_demo_bc n48_plan_site n48_len200_spu200; do
+        python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n48_buffer_1_5M --skip-evaluation  # on from n48's 1M (start)
     for n in n48_s3 n48_buffer_1_5M_s3 n48_buffer_1M_s3; do  # the buffer test again, on seed 3, with its pair
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
@@ -165,6 +166,12 @@ ABLATIONS = {
                           "rounds, 100k transitions, update the critic only)", "n_resources:48", "search_plan:True",
                           params=("demonstrator:'reactive'", "demo_env_kwargs:dict(n_resources=256,max_steps=1000)",
                                   "critic_warmup:4000")),
+    "n48_plan_demo_bc": grid("n48_plan_demo with a behaviour-cloning term in every policy update (MAAC option "
+                             "demo_bc_weight 1: each actor's cross-entropy to the forager's choices on a batch of the "
+                             "demonstrations): without it MAAC's update erased the cloned forager within 150 rounds "
+                             "(benchmarks/paper/demo_finetune.py)", "n_resources:48", "search_plan:True",
+                             params=("demonstrator:'reactive'", "demo_env_kwargs:dict(n_resources=256,max_steps=1000)",
+                                     "critic_warmup:4000", "demo_bc_weight:1.0")),
     "n48_plan_site": grid("the search plan and site memory together (world options search_plan and site_memory): "
                           "DDSA's plan and CPFA's site fidelity for the policy to combine, at n48's rate",
                           "n_resources:48", "search_plan:True", "site_memory:True", params=()),

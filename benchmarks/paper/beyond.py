@@ -51,6 +51,8 @@ PRESETS = [
     Preset("+ search plan, started from the reactive forager", "n48_plan_demo", "n48_plan whose actors are first "
            "cloned from the reactive forager that follows the plan (MAAC option demonstrator), critic warmed up "
            "for 4000 rounds"),
+    Preset("+ search plan, from the forager, with a cloning term", "n48_plan_demo_bc", "n48_plan_demo with a "
+           "behaviour-cloning term in every policy update (MAAC option demo_bc_weight 1)"),
     Preset("+ search plan and site memory, reference rate", "n48_plan_site", "n48 plus the search plan and site "
            "memory (world options search_plan and site_memory)"),
     Preset("+ site memory", "n48_spu200_site", "the centre plus site memory (world option site_memory)"),

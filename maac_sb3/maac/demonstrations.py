@@ -6,13 +6,20 @@ before its first transition of its own:
 1. runs the demonstrator (:mod:`maac_sb3.scripted.reactive`) in its training env (or, with ``demo_env_kwargs``,
    in that world with some fields changed: e.g. the test world's 256 resources and 1000-step episodes, whose
    states 100-step training episodes never reach) for ``demo_transitions`` transitions and stores them in the
-   replay buffer, as its own would be stored (so the critic learns from them);
+   replay buffer, as its own would be stored (so the critic learns from them); with ``demo_noise`` a share of the
+   actions done is uniformly random, so that the critic also sees what the actions the demonstrator does not
+   choose lead to (a critic that has seen only its choices rates the others arbitrarily, and the policy gradient
+   follows those ratings);
 2. fits every actor to the demonstrator's actions on those observations by cross-entropy (behaviour cloning),
    ``demo_epochs`` passes in batches of the model's ``batch_size``, with the actors' BatchNorm in training mode so
    that the running statistics that the rollouts normalise with are the demonstrations'; the target actors get
    the cloned weights;
 3. then trains as MAAC does, the first ``critic_warmup`` update rounds updating the critic only, so that the
-   policy gradient does not move the cloned actors along an untrained critic.
+   policy gradient does not move the cloned actors along an untrained critic; with ``demo_bc_weight`` each
+   policy update also pulls every actor towards the demonstrator's choices (the cross-entropy on a batch of the
+   demonstrations, regenerated rather than saved when a model is loaded: they are the same each time).
+
+The demonstrations run in a fresh env of the training env's world, seeded with the model's seed.
 
 The demonstrations do not count as the model's timesteps (its budget is its own experience; SB3's
 ``learning_starts`` too counts the model's own steps). The cloning's accuracy on its last pass is kept as
@@ -59,24 +66,33 @@ def demo_env(env, world_kwargs: dict, seed: int | None = None):
     return out
 
 
-def collect(env, demonstrator, n_transitions: int, replay_buffer) -> tuple[np.ndarray, np.ndarray]:
+def collect(env, demonstrator, n_transitions: int, replay_buffer, noise: float = 0.0,
+            seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Run ``demonstrator`` in ``env`` (a VecEnv) for at least ``n_transitions`` transitions (whole vector steps),
     adding each to ``replay_buffer`` as SB3's ``_store_transition`` does (an episode's last transition with its
-    terminal observation). Returns the observations (T, N, D) and the demonstrator's actions (T, N)."""
+    terminal observation). With ``noise`` > 0 each agent's action is replaced, with that probability, by a uniformly
+    random one (what is stored and done), so the critic sees what the other actions lead to. Returns the observations
+    (T, N, D) and the demonstrator's own choices (T, N), what the actors are cloned to."""
+    rng = np.random.default_rng(seed)
     obs = env.reset()
     state, start = None, np.ones(env.num_envs, bool)
     all_obs, all_actions = [], []
     for _ in range(-(-n_transitions // env.num_envs)):
-        actions, state = demonstrator.predict(obs, state=state, episode_start=start, deterministic=True)
-        actions = np.asarray(actions)
+        chosen, state = demonstrator.predict(obs, state=state, episode_start=start, deterministic=True)
+        chosen = np.asarray(chosen)
+        actions = chosen
+        if noise > 0:
+            n_actions = int(env.action_space.nvec[0])
+            actions = np.where(rng.random(chosen.shape) < noise, rng.integers(0, n_actions, chosen.shape), chosen)
         new_obs, rewards, dones, infos = env.step(actions)
         next_obs = np.array(new_obs, copy=True)
         for i in np.flatnonzero(dones):
             if infos[i].get("terminal_observation") is not None:
                 next_obs[i] = infos[i]["terminal_observation"]
-        replay_buffer.add(obs, next_obs, actions, rewards, dones, infos)
+        if replay_buffer is not None:
+            replay_buffer.add(obs, next_obs, actions, rewards, dones, infos)
         all_obs.append(obs)
-        all_actions.append(actions)
+        all_actions.append(chosen)
         obs, start = new_obs, dones
     return np.concatenate(all_obs), np.concatenate(all_actions)
 

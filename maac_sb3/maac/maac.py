@@ -89,9 +89,14 @@ class MAAC(OffPolicyAlgorithm):
         (beyond the paper; :mod:`maac_sb3.maac.demonstrations`)
     :param demo_transitions: the demonstrator's transitions (they do not count as the model's timesteps)
     :param demo_epochs: passes of behaviour cloning over them
+    :param demo_noise: the probability that a demonstration step's action (of each agent) is uniformly random
+        instead of the demonstrator's (the actors are still cloned to the demonstrator's choice)
     :param demo_env_kwargs: None: the demonstrations run in the training env; a dict of foraging-world fields:
         in a ForagingVecEnv of the same size whose world is the training env's with these changed (e.g.
         ``dict(n_resources=256, max_steps=1000)``: the states a long episode reaches), seeded as the training env
+    :param demo_bc_weight: 0: the demonstrations only start the run; > 0: each policy update adds this x each
+        agent's cross-entropy to the demonstrator's choices on a batch of the demonstrations (kept in memory, not
+        saved: a loaded model regenerates them, which their seeding makes the same)
     :param critic_warmup: the first this many update rounds update the critic (and its target) only (0: none)
     :param bf16: run the forward passes of the update under bfloat16 autocast (CPU AMX); off by default
     :param flush_denormals: treat floats below 1.2e-38 as zero in every torch thread while updating (on by
@@ -143,7 +148,9 @@ class MAAC(OffPolicyAlgorithm):
         demonstrator: str | None = None,
         demo_transitions: int = 200_000,
         demo_epochs: int = 10,
+        demo_noise: float = 0.0,
         demo_env_kwargs: dict[str, Any] | None = None,
+        demo_bc_weight: float = 0.0,
         critic_warmup: int = 0,
         bf16: bool = False,
         flush_denormals: bool = True,
@@ -182,8 +189,11 @@ class MAAC(OffPolicyAlgorithm):
         self.demonstrator = demonstrator
         self.demo_transitions = demo_transitions
         self.demo_epochs = demo_epochs
+        self.demo_noise = demo_noise
         self.demo_env_kwargs = demo_env_kwargs
         self.critic_warmup = critic_warmup
+        self.demo_bc_weight = demo_bc_weight
+        self._demo_obs = self._demo_actions = None  # the demonstrations demo_bc_weight clones to (not saved)
         self.demo_accuracy: float | None = None  # set once the demonstrations have been cloned
         self.bf16 = bf16
         self.flush_denormals = flush_denormals
@@ -212,6 +222,10 @@ class MAAC(OffPolicyAlgorithm):
              f"None or one of {tuple(DEMONSTRATORS)}"),
             ("demo_transitions", self.demo_transitions, int(self.demo_transitions) >= 1, "an int >= 1"),
             ("demo_epochs", self.demo_epochs, int(self.demo_epochs) >= 1, "an int >= 1"),
+            ("demo_bc_weight", self.demo_bc_weight, self.demo_bc_weight >= 0
+             and (not self.demo_bc_weight or self.demonstrator is not None), "a float >= 0, > 0 only with a "
+             "demonstrator"),
+            ("demo_noise", self.demo_noise, 0.0 <= self.demo_noise <= 1.0, "a probability in [0, 1]"),
             ("demo_env_kwargs", self.demo_env_kwargs, self.demo_env_kwargs is None
              or isinstance(self.demo_env_kwargs, dict), "None or a dict of foraging-world fields"),
             ("critic_warmup", self.critic_warmup, int(self.critic_warmup) >= 0, "an int >= 0 (update rounds)"),
@@ -240,7 +254,8 @@ class MAAC(OffPolicyAlgorithm):
         self.critic_target = self.policy.critic_target
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor", "actor_target", "critic", "critic_target"]
+        return [*super()._excluded_save_params(), "actor", "actor_target", "critic", "critic_target", "_demo_obs",
+                "_demo_actions"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "actor.optimizer", "critic.optimizer"], []
@@ -387,6 +402,8 @@ class MAAC(OffPolicyAlgorithm):
             advantage = all_q - baseline.unsqueeze(-1)
             per_agent = (pi.probs * (alpha * pi.log_probs - advantage.detach())).sum(-1).mean(1)
         logit_reg = self.policy_reg * logits.square().mean(dim=(1, 2))
+        if getattr(self, "demo_bc_weight", 0.0):
+            logit_reg = logit_reg + self.demo_bc_weight * self.demo_bc_loss()
         return per_agent + logit_reg, {"pi": pi, "all_q": all_q, "q": critic_pi.q.float(), "baseline": baseline,
                                        "advantage": advantage, "policy_loss": per_agent}
 
@@ -423,6 +440,34 @@ class MAAC(OffPolicyAlgorithm):
                 th._foreach_lerp_(list(self.critic_target.parameters()), list(self.critic.parameters()), self.tau)
         return stats
 
+    def _demonstrations(self, replay_buffer=None) -> tuple[np.ndarray, np.ndarray]:
+        """The demonstrations (obs (T, N, D), the demonstrator's choices (T, N)), run in a fresh env of the training
+        env's world (with ``demo_env_kwargs`` changed) seeded with the model's seed: the same every time they are
+        run, so a resumed run regenerates those its ``demo_bc_weight`` needs instead of saving them. Added to
+        ``replay_buffer`` if given."""
+        from maac_sb3.maac import demonstrations
+
+        env = self.env
+        while isinstance(env, VecEnvWrapper):
+            env = env.venv
+        env = demonstrations.demo_env(env, getattr(self, "demo_env_kwargs", None) or {}, seed=self.seed)
+        demo = demonstrations.make_demonstrator(self.demonstrator, env, seed=self.seed or 0)
+        return demonstrations.collect(env, demo, int(self.demo_transitions), replay_buffer,
+                                      noise=getattr(self, "demo_noise", 0.0), seed=self.seed or 0)
+
+    def demo_bc_loss(self) -> th.Tensor:
+        """Each agent's cross-entropy (N,) to the demonstrator's choices on ``batch_size`` demonstration rows."""
+        if self._demo_obs is None:  # a loaded or resumed model: the same demonstrations again, not stored twice
+            obs, actions = self._demonstrations()
+            self._demo_obs, self._demo_actions = th.as_tensor(obs), th.as_tensor(actions.astype(np.int64))
+        idx = th.randint(0, len(self._demo_obs), (self.batch_size,))
+        x = self._demo_obs[idx].to(self.device).transpose(0, 1).contiguous()
+        with self._autocast():
+            logits = self.actor(x).float()
+        y = self._demo_actions[idx].to(self.device).T.reshape(-1)
+        ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), y, reduction="none")
+        return ce.view(self.n_agents, -1).mean(1)
+
     def demonstrate(self) -> None:
         """Store the demonstrator's transitions and clone the actors from them (``demonstrator``; once per model,
         before its first own transition). :mod:`maac_sb3.maac.demonstrations`."""
@@ -431,13 +476,9 @@ class MAAC(OffPolicyAlgorithm):
         if self._vec_normalize_env is not None:
             raise EnvContractError("demonstrator does not work under VecNormalize: the demonstrations would be "
                                    "stored unnormalised")
-        env = self.env
-        while isinstance(env, VecEnvWrapper):  # the bare env: a VecMonitor would log the demonstrations' episodes
-            env = env.venv
-        if self.demo_env_kwargs:
-            env = demonstrations.demo_env(env, self.demo_env_kwargs, seed=self.seed)
-        demo = demonstrations.make_demonstrator(self.demonstrator, env, seed=self.seed or 0)
-        obs, actions = demonstrations.collect(env, demo, int(self.demo_transitions), self.replay_buffer)
+        obs, actions = self._demonstrations(self.replay_buffer)
+        if getattr(self, "demo_bc_weight", 0.0):
+            self._demo_obs, self._demo_actions = th.as_tensor(obs), th.as_tensor(actions.astype(np.int64))
         self.demo_accuracy = demonstrations.clone_actors(
             self.actor, self.actor_target, obs, actions, int(self.demo_epochs), self.batch_size,
             self.lr_schedule(1.0), seed=self.seed or 0)

@@ -71,8 +71,41 @@ def test_demonstrations_run_in_another_world_of_the_same_robots():
         demo_model(demo_env_kwargs=dict(n_observed_resources=3)).demonstrate()
 
 
+def test_the_cloning_term_pulls_towards_the_demonstrations_which_a_loaded_model_regenerates(tmp_path):
+    model = demo_model(demo_bc_weight=1.0, learning_starts=0, demo_transitions=800)
+    model.learn(8)
+    assert model._n_updates == 2 and model._demo_obs.shape[0] == 800
+    batch = model.prepare_batch(model.replay_buffer.sample(64))
+    th.manual_seed(0)
+    with_term = model.policy_objective(batch)[0]
+    model.demo_bc_weight = 0.0
+    th.manual_seed(0)
+    without = model.policy_objective(batch)[0]
+    model.demo_bc_weight = 1.0
+    assert th.all(with_term > without)  # a cross-entropy is positive
+    model.save(tmp_path / "m.zip")
+    loaded = MAAC.load(tmp_path / "m.zip", env=small_env(4, **PLAN))
+    assert loaded._demo_obs is None and loaded.demo_bc_weight == 1.0
+    loaded.demo_bc_loss()  # regenerated, not stored again: the same demonstrations
+    assert th.equal(loaded._demo_obs, model._demo_obs) and th.equal(loaded._demo_actions, model._demo_actions)
+    assert loaded.replay_buffer.n_transitions() == 0
+
+
+def test_noisy_demonstrations_store_the_random_actions_and_clone_the_demonstrators_choices():
+    from maac_sb3.maac import demonstrations as D
+
+    model = demo_model()
+    env = model.get_env()
+    demo = Reactive(config=env.config)
+    obs, chosen = D.collect(env, demo, 400, model.replay_buffer, noise=0.5, seed=1)
+    np.testing.assert_array_equal(chosen, demo.predict(obs)[0])  # what the actors are cloned to
+    done = model.replay_buffer.actions[:100].reshape(chosen.shape)  # what was done and stored
+    assert 0.3 < np.mean(done != chosen) < 0.5  # half of them random, a fifth of those the same action
+
+
 @pytest.mark.parametrize("field,value", [("demonstrator", "oracle"), ("demo_transitions", 0), ("critic_warmup", -1),
-                                         ("demo_env_kwargs", "big")])
+                                         ("demo_env_kwargs", "big"), ("demo_noise", 1.5),
+                                         ("demo_bc_weight", 1.0)])
 def test_bad_demonstration_settings_are_refused_by_name(field, value):
     with pytest.raises(ValueError, match=f"MAAC.{field}={value!r} is not allowed"):
         small_model(**{field: value})
