@@ -53,6 +53,8 @@ PRESETS = [
            "for 4000 rounds"),
     Preset("+ search plan, from the forager, with a cloning term", "n48_plan_demo_bc", "n48_plan_demo with a "
            "behaviour-cloning term in every policy update (MAAC option demo_bc_weight 1)"),
+    Preset("+ search plan, from the forager, cloning term, test-sized training world", "test_world_plan_demo_bc",
+           "n48_plan_demo_bc trained on 256 resources in 1000-step episodes (training seeds)"),
     Preset("+ search plan and site memory, reference rate", "n48_plan_site", "n48 plus the search plan and site "
            "memory (world options search_plan and site_memory)"),
     Preset("+ site memory", "n48_spu200_site", "the centre plus site memory (world option site_memory)"),
