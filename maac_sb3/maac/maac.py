@@ -420,11 +420,13 @@ class MAAC(OffPolicyAlgorithm):
                 "entropy": -(pi.probs * pi.log_probs).sum(-1).mean().item(),
                 "policy_grad_norm": grad_norms.mean().item()}
 
-    def update_targets(self) -> None:
+    def update_targets(self, policies: bool = True) -> None:
         """``theta' <- (1 - tau) theta' + tau theta`` for the target critic and target policies (parameters only:
-        the reference does not blend BatchNorm buffers, and the targets always use batch statistics)."""
+        the reference does not blend BatchNorm buffers, and the targets always use batch statistics);
+        ``policies=False``: the critic's target only."""
+        pairs = ((self.critic, self.critic_target), (self.actor, self.actor_target))
         with th.no_grad():
-            for net, target_net in ((self.critic, self.critic_target), (self.actor, self.actor_target)):
+            for net, target_net in pairs[: 2 if policies else 1]:
                 th._foreach_lerp_(list(target_net.parameters()), list(net.parameters()), self.tau)
 
     def update_round(self, data: MAACReplayBufferSamples, policies: bool = True) -> dict[str, float]:
@@ -434,10 +436,7 @@ class MAAC(OffPolicyAlgorithm):
         stats = self.critic_update(batch)
         if policies:
             stats.update(self.policy_update(batch))
-            self.update_targets()
-        else:
-            with th.no_grad():
-                th._foreach_lerp_(list(self.critic_target.parameters()), list(self.critic.parameters()), self.tau)
+        self.update_targets(policies)
         return stats
 
     def _demonstrations(self, replay_buffer=None) -> tuple[np.ndarray, np.ndarray]:
