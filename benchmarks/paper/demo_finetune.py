@@ -16,9 +16,10 @@ the first policy update. This reproduces the fall in minutes, offline, and asks 
 
 Variants, each one change from ``MAAC``: the entropy term and the logit penalty off; the exact expected policy
 gradient (``policy_gradient="expected"``); the actors' learning rate 1e-4 instead of 1e-3; a behaviour-cloning
-term (the cross-entropy to the demonstrator's choices on a batch of the demonstrations, weight 1, added to each
-agent's policy loss); and demonstrations with 30 % uniformly random actions (``demo_noise`` 0.3; its own clone and
-critic warm-up). Writes benchmarks/results/paper/demo_finetune.{md,csv}.
+term (``demo_bc_weight`` 1: the cross-entropy to the demonstrator's choices on a batch of the demonstrations, added
+to each agent's policy loss; the loaded model regenerates the same demonstrations for it); and demonstrations with
+30 % uniformly random actions (``demo_noise`` 0.3; its own clone and critic warm-up).
+Writes benchmarks/results/paper/demo_finetune.{md,csv}.
 """
 
 from __future__ import annotations
@@ -39,57 +40,30 @@ VARIANTS = {  # label: (demo_noise, changes to the loaded model)
     "entropy term and logit penalty off": (0.0, {"reward_scale": 1e9, "policy_reg": 0.0}),
     "expected policy gradient": (0.0, {"policy_gradient": "expected"}),
     "actors' learning rate 1e-4": (0.0, {"actor_lr": 1e-4}),
-    f"+ behaviour cloning term (weight {BC_WEIGHT:g})": (0.0, {"bc_weight": BC_WEIGHT}),
+    f"+ behaviour cloning term (weight {BC_WEIGHT:g})": (0.0, {"demo_bc_weight": BC_WEIGHT}),
     "demonstrations with 30 % random actions": (0.3, {}),
 }
 
 
-def maac_with_bc():
-    """MAAC whose policy loss adds ``bc_weight`` x the cross-entropy to the demonstrator's choices."""
-    import torch as th
-    import torch.nn.functional as F
-
+def warm_state(noise: float, folder: Path) -> None:
+    """Clone (``MAAC.demonstrate``), warm the critic, save model and buffer under ``folder``."""
     from maac_sb3 import MAAC
-
-    class MAACWithBC(MAAC):
-        bc_weight, demo_obs, demo_actions = 0.0, None, None
-
-        def policy_objective(self, batch):
-            losses, parts = super().policy_objective(batch)
-            if self.bc_weight:
-                idx = th.randint(0, len(self.demo_obs), (self.batch_size,))
-                logits = self.actor(self.demo_obs[idx].transpose(0, 1).contiguous())
-                ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), self.demo_actions[idx].T.reshape(-1),
-                                     reduction="none")
-                losses = losses + self.bc_weight * ce.view(logits.shape[0], -1).mean(1)
-            return losses, parts
-
-    return MAACWithBC
-
-
-def warm_state(noise: float, folder: Path):
-    """Clone, warm the critic, save model and buffer under ``folder``; returns the demonstrations (obs, actions)."""
-    import torch as th
-
     from maac_sb3.common.vec_env import ForagingVecEnv
-    from maac_sb3.maac import demonstrations as D
 
     env = ForagingVecEnv(N_ENVS, ENV_ID, seed=SEED, **TRAINING_WORLD)
-    model = maac_with_bc()("MlpPolicy", env, seed=SEED, buffer_size=DEMO_TRANSITIONS + 1000,
-                           optimize_memory_usage=True)
-    source = D.demo_env(env, DEMO_WORLD, seed=SEED)
-    obs, actions = D.collect(source, D.make_demonstrator("reactive", source), DEMO_TRANSITIONS, model.replay_buffer,
-                             noise=noise, seed=SEED)
-    D.clone_actors(model.actor, model.actor_target, obs, actions, 10, model.batch_size, 1e-3, seed=SEED)
+    model = MAAC("MlpPolicy", env, seed=SEED, buffer_size=DEMO_TRANSITIONS + 1000, optimize_memory_usage=True,
+                 demonstrator="reactive", demo_transitions=DEMO_TRANSITIONS, demo_env_kwargs=DEMO_WORLD,
+                 demo_noise=noise)
+    model.demonstrate()
     model.policy.set_training_mode(True)
     for _ in range(CRITIC_ROUNDS):
         model.update_round(model.replay_buffer.sample(model.batch_size), policies=False)
     model.save(folder / "model.zip")
     model.save_replay_buffer(folder / "buffer.pkl")
-    return th.as_tensor(obs), th.as_tensor(actions.astype(np.int64))
 
 
 def run(episodes: int = 5, rounds: int = 300) -> str:
+    from maac_sb3 import MAAC
     from maac_sb3.common.evaluation import run_episodes
     from maac_sb3.common.seeds import validation_seeds
     from maac_sb3.common.vec_env import ForagingVecEnv
@@ -98,17 +72,16 @@ def run(episodes: int = 5, rounds: int = 300) -> str:
     seeds = validation_seeds(episodes)
     world = config_for(ENV_ID, max_steps=C.MAX_STEPS, search_plan=True)
     marks = (rounds // 2, rounds)
-    rows, csv_rows, states = [], [], {}
+    rows, csv_rows, warmed = [], [], set()
     with tempfile.TemporaryDirectory() as tmp:
         for label, (noise, changes) in VARIANTS.items():
             folder = Path(tmp) / f"noise{noise}"
-            if noise not in states:
+            if noise not in warmed:
                 folder.mkdir()
-                states[noise] = warm_state(noise, folder)
-            model = maac_with_bc().load(folder / "model.zip", env=ForagingVecEnv(N_ENVS, ENV_ID, seed=SEED,
-                                                                                 **TRAINING_WORLD))
+                warm_state(noise, folder)
+                warmed.add(noise)
+            model = MAAC.load(folder / "model.zip", env=ForagingVecEnv(N_ENVS, ENV_ID, seed=SEED, **TRAINING_WORLD))
             model.load_replay_buffer(folder / "buffer.pkl")
-            model.demo_obs, model.demo_actions = states[noise]
             for key, value in changes.items():
                 if key == "actor_lr":
                     for group in model.actor.optimizer.param_groups:
