@@ -55,6 +55,9 @@ PRESETS = [
            "behaviour-cloning term in every policy update (MAAC option demo_bc_weight 1)"),
     Preset("+ search plan, from the forager, cloning term, test-sized training world", "test_world_plan_demo_bc",
            "n48_plan_demo_bc trained on 256 resources in 1000-step episodes (training seeds)"),
+    Preset("+ search plan, from the lookahead forager, cloning term, test-sized training world",
+           "test_world_lookahead_bc", "test_world_plan_demo_bc started from the lookahead forager (demonstrator "
+           "'lookahead': the same goals, each move chosen by one step of lookahead from the robot's velocity)"),
     Preset("+ search plan and site memory, reference rate", "n48_plan_site", "n48 plus the search plan and site "
            "memory (world options search_plan and site_memory)"),
     Preset("+ site memory", "n48_spu200_site", "the centre plus site memory (world option site_memory)"),

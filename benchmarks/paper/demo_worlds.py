@@ -1,4 +1,4 @@
-"""Where MAAC's demonstrations should run: actors cloned from the reactive forager in two worlds, before any update.
+"""Where MAAC's demonstrations should run, and from which forager: cloned actors, before any update.
 
     python benchmarks/paper/demo_worlds.py [--episodes 10]
 
@@ -10,7 +10,9 @@ the world of the grid row n48_plan (48 resources, 100-step episodes, the search 
 
 * ``training world``: the demonstrations in that world itself;
 * ``256 resources, 1000 steps``: the same robots in the test world's resource count and episode length
-  (``demo_env_kwargs``; still on training seeds).
+  (``demo_env_kwargs``; still on training seeds);
+* the same from the lookahead forager (``demonstrator="lookahead"``: the reactive forager's goals, each move the
+  one whose next position, from the robot's velocity, lies nearest its goal's zone).
 
 Each cloned model acts by argmax and by sampling on the validation worlds (semi-clustered, 256 resources,
 1000-step episodes, seeds 20000..20009; nothing here touches the test worlds), beside the reactive forager itself.
@@ -26,17 +28,20 @@ from maac_sb3.common.seeds import VALIDATION_EPISODES, validation_seeds
 
 ENV_ID = "ForagingSemiClustered-v0"
 TRAINING_WORLD = dict(n_resources=48, max_steps=100, search_plan=True)  # the grid row n48_plan's
-DEMO_WORLDS = {"training world": None, "256 resources, 1000 steps": dict(n_resources=256, max_steps=1000)}
+TEST_SIZED = dict(n_resources=256, max_steps=1000)
+DEMOS = {"reactive forager, training world": ("reactive", None),  # label: (demonstrator, demo_env_kwargs)
+         "reactive forager, 256 resources, 1000 steps": ("reactive", TEST_SIZED),
+         "lookahead forager, 256 resources, 1000 steps": ("lookahead", TEST_SIZED)}
 DEMO_TRANSITIONS, DEMO_EPOCHS, N_ENVS, SEED = 200_000, 10, 12, 0
 
 
-def cloned(demo_env_kwargs: dict | None):
-    """A preset-sized MAAC whose actors are cloned from the reactive forager's demonstrations (no MAAC update)."""
+def cloned(demonstrator: str, demo_env_kwargs: dict | None):
+    """A preset-sized MAAC whose actors are cloned from ``demonstrator``'s demonstrations (no MAAC update)."""
     from maac_sb3 import MAAC
     from maac_sb3.common.vec_env import ForagingVecEnv
 
     env = ForagingVecEnv(N_ENVS, ENV_ID, seed=SEED, **TRAINING_WORLD)
-    model = MAAC("MlpPolicy", env, seed=SEED, demonstrator="reactive", demo_transitions=DEMO_TRANSITIONS,
+    model = MAAC("MlpPolicy", env, seed=SEED, demonstrator=demonstrator, demo_transitions=DEMO_TRANSITIONS,
                  demo_epochs=DEMO_EPOCHS, demo_env_kwargs=demo_env_kwargs, buffer_size=DEMO_TRANSITIONS + 1000,
                  optimize_memory_usage=True)
     model.demonstrate()
@@ -45,16 +50,17 @@ def cloned(demo_env_kwargs: dict | None):
 
 def run(episodes: int = VALIDATION_EPISODES) -> str:
     from maac_sb3.common.evaluation import run_episodes
-    from maac_sb3.scripted import Reactive
+    from maac_sb3.scripted import Lookahead, Reactive
     from mpe_foraging.lookup import config_for
 
     seeds = validation_seeds(episodes)
     world = config_for(ENV_ID, max_steps=C.MAX_STEPS, search_plan=True)
-    reactive = run_episodes(Reactive(config=world), seeds, config=world).collected
-    rows, csv_rows = [], [{"demonstrations": "(the reactive forager itself)", "accuracy": "", "mode": "",
-                           "collected": float(np.mean(reactive))}]
-    for label, kwargs in DEMO_WORLDS.items():
-        model = cloned(kwargs)
+    itself = {name: run_episodes(cls(config=world), seeds, config=world).collected
+              for name, cls in (("reactive", Reactive), ("lookahead", Lookahead))}
+    rows, csv_rows = [], [{"demonstrations": f"(the {name} forager itself)", "accuracy": "", "mode": "",
+                           "collected": float(np.mean(c))} for name, c in itself.items()]
+    for label, (demonstrator, kwargs) in DEMOS.items():
+        model = cloned(demonstrator, kwargs)
         cells = {}
         for mode, deterministic in (("argmax", True), ("sampled", False)):
             cells[mode] = run_episodes(model, seeds, config=world, deterministic=deterministic).collected
@@ -65,15 +71,16 @@ def run(episodes: int = VALIDATION_EPISODES) -> str:
     from maac_sb3.common.machine import machine_line
 
     lines = [f"`python benchmarks/paper/demo_worlds.py --episodes {episodes}` on {machine_line()}.", "",
-             f"Actors cloned from {DEMO_TRANSITIONS:,} transitions of the reactive forager ({DEMO_EPOCHS} passes, "
+             f"Actors cloned from {DEMO_TRANSITIONS:,} transitions of a scripted forager ({DEMO_EPOCHS} passes, "
              f"seed {SEED}, {N_ENVS} envs), no MAAC update, in the training world of n48_plan (48 resources, "
              f"100-step episodes, the search plan). Collected by step {C.MAX_STEPS} on the validation worlds "
              f"({ENV_ID}, 256 resources, seeds {seeds[0]}..{seeds[-1]}), mean ± 95 % CI over the episodes.", "",
              "| demonstrations in | cloning accuracy | argmax | sampled |", "|---|---:|---:|---:|"]
     for label, acc, cells in rows:
         lines.append(f"| {label} | {100 * acc:.1f} % | {C.pm(cells['argmax'])} | {C.pm(cells['sampled'])} |")
-    lines += ["", f"The reactive forager itself: {C.pm(reactive)}. The cloning accuracy is the share of the last "
-              "pass's actions the actors predicted by argmax."]
+    lines += ["", f"The foragers themselves: reactive {C.pm(itself['reactive'])}, lookahead "
+              f"{C.pm(itself['lookahead'])}. The cloning accuracy is the share of the last pass's actions the actors "
+              "predicted by argmax."]
     return C.write_md(C.RESULTS / "demo_worlds.md", "Where MAAC's demonstrations run", lines)
 
 

@@ -1,6 +1,7 @@
 """Starting MAAC from a demonstrator: its transitions in the replay buffer, the actors cloned from its actions.
 
-Beyond the paper and off by default (``MAAC(demonstrator=None)``). With ``demonstrator="reactive"`` a new model,
+Beyond the paper and off by default (``MAAC(demonstrator=None)``). With ``demonstrator="reactive"`` (or
+``"lookahead"``, the same forager steering by one step of lookahead) a new model,
 before its first transition of its own:
 
 1. runs the demonstrator (:mod:`maac_sb3.scripted.reactive`) in its training env (or, with ``demo_env_kwargs``,
@@ -33,7 +34,8 @@ import torch as th
 import torch.nn.functional as F
 
 #: demonstrators by name: (module, class); each is built as ``cls(seed=..., config=<the env's ForagingConfig>)``
-DEMONSTRATORS = {"reactive": ("maac_sb3.scripted.reactive", "Reactive")}
+DEMONSTRATORS = {"reactive": ("maac_sb3.scripted.reactive", "Reactive"),
+                 "lookahead": ("maac_sb3.scripted.reactive", "Lookahead")}
 
 
 def make_demonstrator(name: str, env, seed: int = 0):

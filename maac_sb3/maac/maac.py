@@ -84,9 +84,9 @@ class MAAC(OffPolicyAlgorithm):
     :param uniform_warmup: act uniformly at random before ``learning_starts`` (SB3's habit); the reference
         acts with its untrained policies from the start (False)
     :param demonstrator: None (reference): start from random actors; a name of
-        :data:`maac_sb3.maac.demonstrations.DEMONSTRATORS` (``"reactive"``): before its first own transition the
-        model stores ``demo_transitions`` of the demonstrator's transitions and clones its actors from them
-        (beyond the paper; :mod:`maac_sb3.maac.demonstrations`)
+        :data:`maac_sb3.maac.demonstrations.DEMONSTRATORS` (``"reactive"``, ``"lookahead"``): before its first own
+        transition the model stores ``demo_transitions`` of the demonstrator's transitions and clones its actors from
+        them (beyond the paper; :mod:`maac_sb3.maac.demonstrations`)
     :param demo_transitions: the demonstrator's transitions (they do not count as the model's timesteps)
     :param demo_epochs: passes of behaviour cloning over them
     :param demo_noise: the probability that a demonstration step's action (of each agent) is uniformly random

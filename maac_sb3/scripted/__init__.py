@@ -7,8 +7,8 @@ numpy only at import: the GA (:mod:`maac_sb3.scripted.tuning`, optuna) loads whe
 from .base import ParameterError, ScriptedController, ScriptedModelError
 from .cpfa import CPFA, PRESETS, CPFAParams, poisson_cdf
 from .ddsa import DDSA
-from .reactive import Reactive
+from .reactive import Lookahead, Reactive
 from ..common.evaluation import EpisodeResults, run_episodes
 
-__all__ = ["CPFA", "CPFAParams", "PRESETS", "DDSA", "Reactive", "ScriptedController", "ScriptedModelError",
+__all__ = ["CPFA", "CPFAParams", "PRESETS", "DDSA", "Reactive", "Lookahead", "ScriptedController", "ScriptedModelError",
            "ParameterError", "EpisodeResults", "run_episodes", "poisson_cdf"]

@@ -6,6 +6,14 @@ without it. Each move goes along the axis of the larger offset (MAAC's actions: 
 only the public observation (``ObservationLayout``'s slices). It is the reference of benchmarks/paper/maac_traps.py
 and search_plan_diagnostic.py, and a demonstrator MAAC can start from (``MAAC(demonstrator="reactive")``,
 docs/maac.md).
+
+:class:`Lookahead` has the same goals and steers by one step of lookahead instead (``demonstrator="lookahead"``):
+of the four moves it takes the one whose next position, from the velocity it observes under MPE's damping and
+speed cap, lies closest to its goal's zone, where the zone is what the world counts as arriving (the deposit
+radius round the nest, the pick-up radius round the swept path for a resource, the plan's hit radius round a
+waypoint); among moves that all arrive it takes the one closest to where it will head next (its waypoint after a
+deposit, the nest after a pick-up). The axis rule ignores the robot's momentum: at 2 m/s a robot that turns keeps
+most of its old velocity for several steps.
 """
 
 from __future__ import annotations
@@ -13,6 +21,8 @@ from __future__ import annotations
 import numpy as np
 
 NOOP, PLUS_X, MINUS_X, PLUS_Y, MINUS_Y = range(5)
+MOVES = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], np.float64)  # each action's unit acceleration
+HOME, RESOURCE, WAYPOINT, SEARCH = range(4)  # a goal's kind (Reactive.goals)
 
 
 class Reactive:
@@ -28,6 +38,23 @@ class Reactive:
                              f"{self.config.action_mode!r}")
         self.layout = ObservationLayout.from_config(self.config)
         self.rng = np.random.default_rng(seed)
+
+    def goals(self, obs):
+        """Each robot's goal offset (..., 2), its kind (..., ): HOME, RESOURCE, WAYPOINT or SEARCH (a random move,
+        no plan), and the offset it heads for after reaching it (..., 2): the waypoint after home (the nest without
+        a plan), the nest after a resource or a waypoint."""
+        L = self.layout
+        nearest = L.sensed_resources(obs)[..., 0, :]
+        holding = obs[..., L.own_holding] > 0.5
+        sensing = nearest[..., 2] > 0
+        home = -obs[..., :2]
+        planned = L.plan.stop > L.plan.start
+        search = obs[..., L.plan] if planned else np.zeros_like(home)
+        kind = np.where(holding, HOME, np.where(sensing, RESOURCE, WAYPOINT if planned else SEARCH))
+        goal = np.where((kind == HOME)[..., None], home, np.where((kind == RESOURCE)[..., None], nearest[..., :2],
+                                                                  search))
+        after = np.where((kind == HOME)[..., None], search if planned else home, home)
+        return goal, kind, after
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         L = self.layout
@@ -45,3 +72,43 @@ class Reactive:
         if planned:
             return toward, state
         return np.where(holding | sensing, toward, self.rng.integers(1, 5, toward.shape)), state
+
+
+def lookahead_moves(config, goal, kind, after, vel, rng=None):
+    """:class:`Lookahead`'s steering for goal offsets ``goal`` (..., 2) of kind ``kind`` (..., ), the offsets
+    ``after`` (..., 2) it heads for next and velocities ``vel`` (..., 2) in m/s: the move (1-4) per robot. A
+    SEARCH goal (no plan) gets a uniformly random move from ``rng``."""
+    keep, dv, dt = 1.0 - config.damping, config.accel_m_s2 * config.dt_s, config.dt_s
+    vmax = config.max_speed_m_s
+    zone = np.where(kind == HOME, config.deposit_radius_m, np.where(kind == WAYPOINT, config.search_plan_hit_m, 0.0))
+    zone = zone * 0.9  # a margin inside each radius: float32 rounding in the world must not decide an arrival
+    goal, after, vel = (np.asarray(a, np.float64) for a in (goal, after, vel))
+    best = arg = None
+    for a in range(1, 5):
+        v = keep * vel + dv * MOVES[a]
+        speed = np.linalg.norm(v, axis=-1, keepdims=True)
+        v = np.where(speed > vmax, v * (vmax / np.maximum(speed, 1e-12)), v)
+        step = v * dt
+        end = np.linalg.norm(goal - step, axis=-1)
+        # a resource is picked up where the swept path passes within the pick-up radius
+        t = np.clip((goal * step).sum(-1) / np.maximum((step * step).sum(-1), 1e-12), 0.0, 1.0)
+        swept = np.linalg.norm(goal - t[..., None] * step, axis=-1)
+        short = np.where(kind == RESOURCE, np.where(swept < 0.9 * config.pickup_radius_m, 0.0, end),
+                         np.maximum(end - zone, 0.0))
+        cost = 1000.0 * short + np.linalg.norm(after - step, axis=-1)
+        if best is None:
+            best, arg = cost, np.full(cost.shape, a)
+        else:
+            arg = np.where(cost < best, a, arg)
+            best = np.minimum(cost, best)
+    if rng is not None and np.any(kind == SEARCH):
+        arg = np.where(kind == SEARCH, rng.integers(1, 5, arg.shape), arg)
+    return arg
+
+
+class Lookahead(Reactive):
+    """The reactive forager's goals, steered by one step of lookahead (module docstring)."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        goal, kind, after = self.goals(obs)
+        return lookahead_moves(self.config, goal, kind, after, obs[..., self.layout.own_vel], self.rng), state

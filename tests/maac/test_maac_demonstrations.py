@@ -7,7 +7,7 @@ import torch as th
 from stable_baselines3.common.vec_env import VecMonitor
 
 from maac_sb3 import MAAC
-from maac_sb3.scripted import Reactive
+from maac_sb3.scripted import Lookahead, Reactive
 from tests.maac.helpers import small_env, small_model
 
 PLAN = dict(search_plan=True, search_plan_gap_m=0.4, search_plan_hit_m=0.2)  # a plan that fits the 3 m arena
@@ -37,7 +37,16 @@ def test_the_cloned_actors_act_as_the_demonstrator_on_worlds_they_did_not_see():
         theirs, _ = demo.predict(obs)
         agree.append(np.mean(ours == theirs))
         obs, *_ = env.step(theirs)
-    assert np.mean(agree) > 0.85
+    assert np.mean(agree) > 0.85, np.mean(agree)
+
+
+def test_the_lookahead_demonstrator_demonstrates_its_own_moves():
+    model = demo_model(demonstrator="lookahead", demo_transitions=400)
+    obs, actions = model._demonstrations()
+    assert obs.shape[0] == actions.shape[0] == 400  # one row per transition: 100 vector steps of 4 envs
+    ours, _ = Lookahead(config=model.env.config).predict(obs)
+    np.testing.assert_array_equal(actions, ours)  # with the plan its choice is deterministic
+    assert np.mean(actions != Reactive(config=model.env.config).predict(obs)[0]) > 0.05  # and not the axis rule's
 
 
 def test_the_critic_warms_up_before_the_policies_move_and_learn_demonstrates_once(tmp_path):

@@ -1,0 +1,133 @@
+"""How much a forager that searches can collect at all with our robots: an omniscient one beside the best script.
+
+    python benchmarks/paper/forager_bounds.py [--episodes 20]
+
+Issue 16 asks a learned forager for 170 by step 1000 on semi-clustered, 80 % of the physical ceiling that the
+evaluator reports (maac_sb3/common/ceiling.py: straight-line round trips at full speed from the nest, nearest
+resources first, no acceleration, no teammates in the way). That ceiling is not what MAAC's robots can reach: they
+move by five discrete accelerations with MPE's damping and speed cap, bump into each other and must find what they
+collect. This measures two controllers with exactly the robots' actions, speed and physics on the test worlds:
+
+* **omniscient**: reads the world's state (never a policy's observation): every empty robot heads for the nearest
+  resource on the ground that no lower-numbered teammate has claimed this step, every holding robot for the nest.
+  It never searches: what it collects bounds what a forager with these robots and its steering gets from knowing
+  everything;
+* **reactive + plan**: the reactive forager (maac_sb3.scripted.Reactive) with the world option ``search_plan``,
+  which senses as the robots do and follows its plan's waypoint when it senses nothing; the forager the MAAC
+  rows of docs/results.md §6 are cloned from.
+
+Each with two steerings: the axis rule (each move along the axis of the larger offset to the goal) and one step of
+lookahead (maac_sb3.scripted.reactive.lookahead_moves: the move whose next position, from the robot's velocity
+under the world's damping and speed cap, lies nearest the goal's zone); the reactive forager with lookahead is
+``maac_sb3.scripted.Lookahead``.
+
+Nothing is chosen here: both controllers are fixed. Writes benchmarks/results/paper/forager_bounds.{md,csv}.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from benchmarks.paper import common as C
+from maac_sb3.scripted.reactive import (HOME, MINUS_X, MINUS_Y, PLUS_X, PLUS_Y, RESOURCE, Lookahead, Reactive,
+                                        lookahead_moves)
+
+CONTROLLERS = ("omniscient, axis rule", "omniscient, lookahead", "reactive + plan, axis rule",
+               "reactive + plan, lookahead")
+
+
+class Omniscient:
+    """Greedy nearest-resource steering from the world's state (a diagnostic, not a policy: it reads ``venv``'s
+    state, which no observation carries); ``lookahead`` steers as :class:`Lookahead` does, towards the nest after a
+    resource and towards the nearest resource on the ground after the nest."""
+
+    def __init__(self, venv, lookahead: bool):
+        self.venv, self.lookahead = venv, lookahead
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        st = self.venv.world.state
+        B, N = st.held.shape
+        home = -st.pos.astype(np.float64)
+        goal, after = home.copy(), home.copy()  # holding (or nothing left): home
+        kind = np.where(st.held >= 0, HOME, RESOURCE)
+        for b in range(B):
+            ground = np.flatnonzero(st.res_status[b] == 0)
+            free = np.ones(ground.size, bool)
+            for i in range(N):
+                offset = st.res_pos[b][ground] - st.pos[b, i]
+                if st.held[b, i] >= 0:
+                    if ground.size:
+                        after[b, i] = offset[np.argmin(np.hypot(offset[:, 0], offset[:, 1]))]
+                    continue
+                if not free.any():
+                    kind[b, i] = HOME
+                    continue
+                dist = np.where(free, np.hypot(offset[:, 0], offset[:, 1]), np.inf)
+                k = int(np.argmin(dist))
+                free[k] = False
+                goal[b, i] = offset[k]
+        if self.lookahead:
+            vel = st.vel.astype(np.float64)
+            return lookahead_moves(self.venv.config, goal, kind, after, vel), state
+        dx, dy = goal[..., 0], goal[..., 1]
+        return np.where(np.abs(dx) >= np.abs(dy), np.where(dx > 0, PLUS_X, MINUS_X),
+                        np.where(dy > 0, PLUS_Y, MINUS_Y)), state
+
+
+def measure(controller: str, env_id: str, seeds) -> dict:
+    from maac_sb3.common.evaluation import run_episodes
+    from maac_sb3.common.vec_env import ForagingVecEnv
+    from mpe_foraging.lookup import config_for
+
+    config = config_for(env_id, max_steps=C.MAX_STEPS, search_plan=True)
+    venv = ForagingVecEnv(len(seeds), config=config)
+    lookahead = controller.endswith("lookahead")
+    if controller.startswith("omniscient"):
+        model = Omniscient(venv, lookahead)
+    else:
+        model = (Lookahead if lookahead else Reactive)(config=config)
+    res = run_episodes(model, seeds, env=venv, config=config)
+    return {"collected": res.collected_at[:, -1], "ceiling": res.ceiling_at[:, -1],
+            "agent_collisions": res.agent_collisions}
+
+
+def run(episodes: int = C.EPISODES) -> str:
+    from maac_sb3.common.machine import machine_line
+
+    seeds = C.SEED + np.arange(episodes)
+    cells = {(c, layout): measure(c, env_id, seeds) for c in CONTROLLERS
+             for layout, env_id in C.LAYOUT_IDS.items()}
+    C.write_csv(C.RESULTS / "forager_bounds.csv", [
+        {"controller": c, "layout": layout, "collected": float(np.mean(v["collected"])),
+         "ceiling": float(np.mean(v["ceiling"])), "agent_collisions": float(np.mean(v["agent_collisions"]))}
+        for (c, layout), v in cells.items()])
+    lines = [f"`python benchmarks/paper/forager_bounds.py --episodes {episodes}` on {machine_line()}.", "",
+             f"{C.seeds_line(episodes)} Collected by step {C.MAX_STEPS} (mean ± 95 % CI), its share of each episode's "
+             "physical ceiling, and agent collisions per episode; every controller with MAAC's discrete actions, "
+             "speed and physics.", "",
+             "| controller | " + " | ".join(C.LAYOUT_IDS) + " |", "|---|" + "---:|" * len(C.LAYOUT_IDS)]
+    for c in CONTROLLERS:
+        row = []
+        for layout in C.LAYOUT_IDS:
+            v = cells[c, layout]
+            share = 100 * np.mean(v["collected"] / np.maximum(v["ceiling"], 1))
+            row.append(f"{C.pm(v['collected'])} ({share:.0f} %; {np.mean(v['agent_collisions']):.0f})")
+        lines.append(f"| {c} | " + " | ".join(row) + " |")
+    ceiling = " | ".join(f"{np.mean(cells[CONTROLLERS[0], layout]['ceiling']):.1f}" for layout in C.LAYOUT_IDS)
+    def mean(c, layout):
+        return np.mean(cells[c, layout]["collected"])
+
+    def share(steer, layout):
+        return 100 * mean(f"reactive + plan, {steer}", layout) / mean(f"omniscient, {steer}", layout)
+
+    shares = {steer: ", ".join(f"{layout} {share(steer, layout):.0f} %" for layout in C.LAYOUT_IDS)
+              for steer in ("axis rule", "lookahead")}
+    lines += [f"| physical ceiling | {ceiling} |", "",
+              "The script's share of the omniscient controller's collection, with the same steering, is what its "
+              f"search costs: with the axis rule {shares['axis rule']}; with lookahead {shares['lookahead']}."]
+    return C.write_md(C.RESULTS / "forager_bounds.md", "What a forager with our robots collects when it knows "
+                      "everything", lines)
+
+
+if __name__ == "__main__":
+    C.cli(run, __doc__)

@@ -1,0 +1,63 @@
+"""The reactive foragers' steering against hand-computed cases (maac_sb3/scripted/reactive.py)."""
+
+import numpy as np
+import pytest
+
+from maac_sb3.scripted import Lookahead, Reactive
+from maac_sb3.scripted.reactive import HOME, MINUS_X, MINUS_Y, PLUS_X, RESOURCE, WAYPOINT, lookahead_moves
+from mpe_foraging import ForagingConfig, ObservationLayout
+
+
+def plan_obs(cfg, n_agents):
+    return np.zeros((1, n_agents, ObservationLayout.from_config(cfg).dim), np.float32)
+
+
+def test_goals_name_home_the_nearest_resource_or_the_waypoint_and_what_follows():
+    cfg = ForagingConfig(search_plan=True)
+    L = ObservationLayout.from_config(cfg)
+    obs = plan_obs(cfg, 3)
+    obs[0, :, :2] = [[2.0, 0.5], [1.0, 1.0], [-1.0, 0.0]]
+    obs[0, 0, L.own_holding] = 1
+    obs[0, 1, L.resources][:3] = [0.1, -0.3, 1.0]
+    obs[0, :, L.plan] = [[0.5, -2.0], [0.0, 1.0], [-1.0, 0.2]]
+    goal, kind, after = Reactive(config=cfg).goals(obs)
+    assert kind.tolist() == [[HOME, RESOURCE, WAYPOINT]]
+    np.testing.assert_allclose(goal[0], [[-2.0, -0.5], [0.1, -0.3], [-1.0, 0.2]], atol=1e-6)
+    np.testing.assert_allclose(after[0], [[0.5, -2.0], [-1.0, -1.0], [1.0, 0.0]], atol=1e-6)
+
+
+def test_lookahead_takes_the_move_whose_next_position_is_nearest_the_goal():
+    cfg = ForagingConfig(search_plan=True)
+    # at rest, a resource 1 m east and 0.2 m north: +x ends 0.910 m from it ((1 - 0.1125, 0.2)), +y 1.004 m
+    assert lookahead_moves(cfg, [[1.0, 0.2]], np.array([RESOURCE]), [[0.0, 0.0]], [[0.0, 0.0]]).tolist() == [PLUS_X]
+    # moving north at the 2 m/s cap, a resource 0.5 m east and 0.45 m south: the axis rule says +x, which ends at
+    # (0.1125, 0.15) (v = (1.125, 1.5)), 0.714 m from it; -y brakes to 0.375 m/s north and ends at (0, 0.0375),
+    # 0.698 m from it; -x 0.857 m, +y (capped) 0.820 m
+    moves = lookahead_moves(cfg, [[0.5, -0.45]], np.array([RESOURCE]), [[0.0, 0.0]], [[0.0, 2.0]])
+    assert moves.tolist() == [MINUS_Y]
+
+
+def test_lookahead_breaks_ties_between_arrivals_towards_where_it_heads_next():
+    cfg = ForagingConfig(search_plan=True)
+    L = ObservationLayout.from_config(cfg)
+    obs = plan_obs(cfg, 1)
+    obs[0, 0, :2] = [0.4, 0.0]  # holding, 0.4 m east of the nest centre, at rest
+    obs[0, 0, L.own_holding] = 1
+    obs[0, 0, L.plan] = [1.0, 0.0]  # its waypoint 1 m further east
+    # every move ends within 0.9 x the deposit radius (0.9 x 0.585 = 0.527 m; +x ends 0.5125 m out): all arrive,
+    # and +x ends nearest the waypoint; the axis rule heads for the centre (-x)
+    assert Lookahead(config=cfg).predict(obs)[0].tolist() == [[PLUS_X]]
+    assert Reactive(config=cfg).predict(obs)[0].tolist() == [[MINUS_X]]
+
+
+def test_lookahead_searches_at_random_without_a_plan():
+    cfg = ForagingConfig()
+    obs = plan_obs(cfg, 6)
+    actions = np.concatenate([Lookahead(seed=s, config=cfg).predict(obs)[0] for s in range(20)])
+    assert set(np.unique(actions)) == {1, 2, 3, 4}
+
+
+@pytest.mark.parametrize("cls", [Reactive, Lookahead])
+def test_the_reactive_foragers_refuse_velocity_actions(cls):
+    with pytest.raises(ValueError, match="action_mode"):
+        cls(config=ForagingConfig(action_mode="velocity"))
