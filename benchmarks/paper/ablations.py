@@ -28,7 +28,8 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_plan n48_plan_reward n48_plan_demo; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
-    for n in n48_plan_demo_bc test_world_plan_demo_bc test_world_lookahead_bc n48_plan_site n48_len200_spu200; do
+    for n in n48_plan_demo_bc test_world_plan_demo_bc test_world_lookahead_bc test_world_lookahead_site_bc \
+             n48_plan_site n48_len200_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n48_buffer_1_5M --skip-evaluation  # on from n48's 1M (start)
     for n in n48_s3 n48_buffer_1_5M_s3 n48_buffer_1M_s3; do  # the buffer test again, on seed 3, with its pair
@@ -185,6 +186,13 @@ ABLATIONS = {
                                     "(benchmarks/paper/demo_worlds.py)", "n_resources:256", "max_steps:1000",
                                     "search_plan:True",
                                     params=("demonstrator:'lookahead'", "critic_warmup:4000", "demo_bc_weight:1.0")),
+    "test_world_lookahead_site_bc": grid("test_world_lookahead_bc with site memory that forgets a site found empty "
+                                         "(world options site_memory and site_forget_m 0.3): the lookahead forager "
+                                         "then goes back to its last rich site, as CPFA's site fidelity does, and "
+                                         "the policy observes that site", "n_resources:256", "max_steps:1000",
+                                         "search_plan:True", "site_memory:True", "site_forget_m:0.3",
+                                         params=("demonstrator:'lookahead'", "critic_warmup:4000",
+                                                 "demo_bc_weight:1.0")),
     "n48_plan_site": grid("the search plan and site memory together (world options search_plan and site_memory): "
                           "DDSA's plan and CPFA's site fidelity for the policy to combine, at n48's rate",
                           "n_resources:48", "search_plan:True", "site_memory:True", params=()),

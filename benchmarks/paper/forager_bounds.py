@@ -14,7 +14,10 @@ collect. This measures two controllers with exactly the robots' actions, speed a
   everything;
 * **reactive + plan**: the reactive forager (maac_sb3.scripted.Reactive) with the world option ``search_plan``,
   which senses as the robots do and follows its plan's waypoint when it senses nothing; the forager the MAAC
-  rows of docs/results.md §6 are cloned from.
+  rows of docs/results.md §6 are cloned from;
+* **reactive + plan + site return**: the same in a world with ``site_memory`` and ``site_forget_m`` 0.3 m (chosen
+  on the validation worlds against 0.5 m): a robot that neither holds nor senses goes back to its last pick-up site
+  if it sensed at least 3 others there, until the world forgets the site found empty.
 
 Each with two steerings: the axis rule (each move along the axis of the larger offset to the goal) and one step of
 lookahead (maac_sb3.scripted.reactive.lookahead_moves: the move whose next position, from the robot's velocity
@@ -33,7 +36,8 @@ from maac_sb3.scripted.reactive import (HOME, MINUS_X, MINUS_Y, PLUS_X, PLUS_Y, 
                                         lookahead_moves)
 
 CONTROLLERS = ("omniscient, axis rule", "omniscient, lookahead", "reactive + plan, axis rule",
-               "reactive + plan, lookahead")
+               "reactive + plan, lookahead", "reactive + plan + site return, lookahead")
+SITE_RETURN = dict(site_memory=True, site_forget_m=0.3)  # the world options the site-returning forager needs
 
 
 class Omniscient:
@@ -79,7 +83,8 @@ def measure(controller: str, env_id: str, seeds) -> dict:
     from maac_sb3.common.vec_env import ForagingVecEnv
     from mpe_foraging.lookup import config_for
 
-    config = config_for(env_id, max_steps=C.MAX_STEPS, search_plan=True)
+    config = config_for(env_id, max_steps=C.MAX_STEPS, search_plan=True,
+                        **(SITE_RETURN if "site return" in controller else {}))
     venv = ForagingVecEnv(len(seeds), config=config)
     lookahead = controller.endswith("lookahead")
     if controller.startswith("omniscient"):

@@ -23,7 +23,8 @@ P_MAX_STEPS, P_INTERVAL, P_SITE = 19, 20, 21
 P_TEAM, P_TEAM_CELL, P_HALF_SIZE = 22, 23, 24
 P_RECRUIT, P_RECRUIT_MIN, P_RECRUIT_DECAY, P_RECRUIT_AGE = 25, 26, 27, 28
 P_PLAN, P_PLAN_GAP, P_PLAN_HIT, P_R_PLAN = 29, 30, 31, 32
-N_PARAMS = 33
+P_SITE_FORGET = 33
+N_PARAMS = 34
 TEAM_ENTRIES = 8  # the visited fraction of each of the 8 blocks of 3 x 3 map cells around an agent's own
 
 SENTINEL = np.float32(1.0e4)  # ground position of a resource that is carried or collected
@@ -501,6 +502,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
     wall = p[P_WALL]
     dep2 = p[P_DEPOSIT] * p[P_DEPOSIT]
     pick2 = p[P_PICKUP] * p[P_PICKUP]
+    forget2 = p[P_SITE_FORGET] * p[P_SITE_FORGET]
     max_steps = int(p[P_MAX_STEPS])
     interval = int(p[P_INTERVAL])
     n_ckpt = collected_at.shape[1]
@@ -673,6 +675,16 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                         break
             if n_pick > 0:  # the nearest ground resource may just have been picked up
                 _distances(pos, res, w, d2, dmin)
+            if forget2 > _Z:  # site memory: an empty agent at its site that senses nothing there forgets it
+                for i in range(N):
+                    if held[w, i] < 0 and site[w, i, 2] > _HALF and dmin[i] >= sense2:
+                        fx = pos[w, i, 0] - site[w, i, 0]
+                        fy = pos[w, i, 1] - site[w, i, 1]
+                        if fx * fx + fy * fy < forget2:
+                            site[w, i, 0] = _Z
+                            site[w, i, 1] = _Z
+                            site[w, i, 2] = _Z
+                            site[w, i, 3] = _Z
             # ---- contacts on the new positions: overlap counts and collision events ----
             n_aa = 0
             n_ab = 0

@@ -70,6 +70,8 @@ class ForagingConfig:
     n_observed_blocks: int = 3  # nearest blocks within sensing (zeros where none)
     share_detections: bool = False  # paper: agents pass each other what they detect
     site_memory: bool = False  # beyond the paper: each agent observes where it last picked up, and how rich it was
+    site_forget_m: float = 0.0  # beyond the paper: > 0: an empty agent this close to its site that senses no resource
+    # on the ground forgets it (CPFA's robot giving up on a site it finds empty); 0: kept until the next pick-up
     team_map: bool = False  # beyond the paper: each agent observes how much of the ground around it the team visited
     team_map_cell_m: float = 0.5  # the visited map's cell; each of the 8 neighbouring blocks is 3 x 3 cells
     recruitment: bool = False  # beyond the paper: each agent observes the nearest rich site any agent reported
@@ -137,6 +139,9 @@ class ForagingConfig:
         if self.search_plan_gap_m <= self.search_plan_hit_m:
             _fail("search_plan_gap_m", self.search_plan_gap_m, f"must exceed search_plan_hit_m="
                   f"{self.search_plan_hit_m:g}: a next waypoint inside the hit radius would be passed at once")
+        if self.site_forget_m < 0 or (self.site_forget_m and not self.site_memory):
+            _fail("site_forget_m", self.site_forget_m, "must be >= 0, and 0 without site_memory (it forgets the site "
+                  "that site_memory observes)")
         if self.r_plan and not self.search_plan:
             _fail("r_plan", self.r_plan, "must be 0 without search_plan (it rewards the plan's waypoints reached)")
         if self.r_plan < 0:

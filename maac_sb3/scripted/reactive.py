@@ -2,7 +2,9 @@
 
 A robot holding a resource heads home; one that senses a resource heads for the nearest; one that does neither
 heads for its search plan's waypoint in a world with ``search_plan``, and takes a uniformly random move
-without it. Each move goes along the axis of the larger offset (MAAC's actions: no-op, +x, -x, +y, -y). It reads
+without it; in a world whose robots observe their last pick-up site and forget one found empty (``site_memory``,
+``site_forget_m``), one that neither holds nor senses goes back to that site first if it was rich. Each move goes
+along the axis of the larger offset (MAAC's actions: no-op, +x, -x, +y, -y). It reads
 only the public observation (``ObservationLayout``'s slices). It is the reference of benchmarks/paper/maac_traps.py
 and search_plan_diagnostic.py, and a demonstrator MAAC can start from (``MAAC(demonstrator="reactive")``,
 docs/maac.md).
@@ -29,20 +31,27 @@ class Reactive:
     """The reactive forager (module docstring), with SB3's ``predict``; seeded, for joint (B, N, D) observations of
     ``config``'s layout (default: the default world's)."""
 
-    def __init__(self, seed: int = 0, config=None):
+    def __init__(self, seed: int = 0, config=None, site_min_richness: int = 3):
         from mpe_foraging import ForagingConfig, ObservationLayout
 
         self.config = config or ForagingConfig()
         if self.config.action_mode != "discrete":
-            raise ValueError(f"Reactive drives MAAC's discrete actions; the world has action_mode="
+            raise ValueError(f"{type(self).__name__} drives MAAC's discrete actions; the world has action_mode="
                              f"{self.config.action_mode!r}")
         self.layout = ObservationLayout.from_config(self.config)
         self.rng = np.random.default_rng(seed)
+        self.site_min_richness = site_min_richness
+        # its last pick-up site is a goal only where the world forgets a site found empty (site_forget_m): a robot
+        # without memory of its own would otherwise return to an emptied site for ever
+        self.returns = bool(self.config.site_memory and self.config.site_forget_m > 0)
 
     def goals(self, obs):
         """Each robot's goal offset (..., 2), its kind (..., ): HOME, RESOURCE, WAYPOINT or SEARCH (a random move,
         no plan), and the offset it heads for after reaching it (..., 2): the waypoint after home (the nest without
-        a plan), the nest after a resource or a waypoint."""
+        a plan), the nest after a resource or a waypoint. In a world with ``site_memory`` and ``site_forget_m`` an
+        empty robot that senses nothing heads back to its last pick-up site (a WAYPOINT) while the world keeps it,
+        if it sensed at least ``site_min_richness`` other resources there; that site is also where it heads after
+        home."""
         L = self.layout
         nearest = L.sensed_resources(obs)[..., 0, :]
         holding = obs[..., L.own_holding] > 0.5
@@ -51,27 +60,25 @@ class Reactive:
         planned = L.plan.stop > L.plan.start
         search = obs[..., L.plan] if planned else np.zeros_like(home)
         kind = np.where(holding, HOME, np.where(sensing, RESOURCE, WAYPOINT if planned else SEARCH))
+        after = np.where(holding[..., None], search if planned else home, home)
+        if self.returns:
+            site = obs[..., L.site]
+            back = (site[..., 2] > 0.5) & (site[..., 3] >= self.site_min_richness)
+            search = np.where((back & ~holding & ~sensing)[..., None], site[..., :2], search)
+            kind = np.where(back & ~holding & ~sensing, WAYPOINT, kind)
+            after = np.where((back & holding)[..., None], site[..., :2], after)
         goal = np.where((kind == HOME)[..., None], home, np.where((kind == RESOURCE)[..., None], nearest[..., :2],
                                                                   search))
-        after = np.where((kind == HOME)[..., None], search if planned else home, home)
         return goal, kind, after
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        L = self.layout
-        nearest = L.sensed_resources(obs)[..., 0, :]
-        holding = obs[..., L.own_holding] > 0.5
-        sensing = nearest[..., 2] > 0
-        dx = np.where(holding, -obs[..., 0], nearest[..., 0])
-        dy = np.where(holding, -obs[..., 1], nearest[..., 1])
-        planned = L.plan.stop > L.plan.start
-        if planned:  # nothing held or sensed: on to the plan's waypoint
-            dx = np.where(holding | sensing, dx, obs[..., L.plan.start])
-            dy = np.where(holding | sensing, dy, obs[..., L.plan.start + 1])
+        goal, kind, _ = self.goals(obs)
+        dx, dy = goal[..., 0], goal[..., 1]
         toward = np.where(np.abs(dx) >= np.abs(dy), np.where(dx > 0, PLUS_X, MINUS_X),
                           np.where(dy > 0, PLUS_Y, MINUS_Y))
-        if planned:
+        if self.layout.plan.stop > self.layout.plan.start:
             return toward, state
-        return np.where(holding | sensing, toward, self.rng.integers(1, 5, toward.shape)), state
+        return np.where(kind == SEARCH, self.rng.integers(1, 5, toward.shape), toward), state
 
 
 def lookahead_moves(config, goal, kind, after, vel, rng=None):

@@ -249,6 +249,13 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
                 s.res_status[b, m] = 1
                 res[m] = SENTINEL
                 n_pick += 1
+        if cfg.site_forget_m > 0:  # an empty agent at its site that senses no ground resource forgets the site
+            on_ground = res[:, 0] < SENTINEL / 2
+            for i in range(N):
+                senses = np.any(on_ground & (np.linalg.norm(res - pos[i], axis=1) < cfg.sensing_radius_m))
+                near = np.linalg.norm(pos[i] - s.site[b, i, :2]) < cfg.site_forget_m
+                if s.held[b, i] < 0 and s.site[b, i, 2] > 0.5 and near and not senses:
+                    s.site[b, i] = 0.0
         # contacts and collision events
         overl = np.zeros(N)
         n_aa = n_ab = 0

@@ -42,6 +42,7 @@ BAD = {
     "n_observed_blocks": -1,
     "share_detections": "yes",
     "site_memory": 1,
+    "site_forget_m": 0.3,  # without site_memory
     "team_map": 1,
     "team_map_cell_m": 0.0,
     "recruitment": "on",

@@ -135,6 +135,23 @@ def test_site_memory_observes_the_last_pickup_site_and_its_richness():
     assert make_config().site_memory is False  # off by default: the paper's observation
 
 
+def test_site_forget_m_forgets_a_site_found_empty_and_keeps_the_others():
+    # four agents, each with a known site (x, y, known, richness), site_forget_m 0.3, sensing 0.85 m:
+    # 0 stands 0.2 m from its site with nothing sensed: forgets it; 1 stands 0.5 m from its site: keeps it;
+    # 2 stands 0.2 m from its site but senses a resource 0.6 m away: keeps it; 3 holds a resource 0.2 m from its
+    # site (a holding agent is on its way home): keeps it
+    w = scene([[2.2, 0.0], [-2.5, 0.0], [0.0, 2.2], [0.0, -2.2]], resources=[[0.6, 2.2]], held=[-1, -1, -1, 1],
+              contact_force=0.0, site_memory=True, site_forget_m=0.3)
+    sites = np.array([[2.0, 0.0, 1.0, 3.0], [-3.0, 0.0, 1.0, 2.0], [0.0, 2.0, 1.0, 4.0], [0.0, -2.0, 1.0, 5.0]])
+    w.state.site[0] = sites
+    run(w, NOOP)
+    np.testing.assert_array_equal(w.state.site[0, 0], 0.0)
+    np.testing.assert_allclose(w.state.site[0, 1:], sites[1:])
+    L = w.layout
+    assert np.all(w.obs[0, 0, L.site] == 0) and w.obs[0, 1, L.site][2] == 1.0
+    assert make_config().site_forget_m == 0.0  # off by default: a site is kept until the next pick-up
+
+
 def test_team_map_observes_the_visited_fraction_around_each_agent():
     # 0.5 m cells on the default 10 m arena (20 x 20); agent 0 at (0.25, 0.25) is in cell (10, 10), agent 1 at
     # (1.75, 0.25) in cell (13, 10): the middle of the block east of agent 0's (columns 12-14, rows 9-11)
@@ -515,7 +532,8 @@ def test_kernel_matches_reference_semi_clustered():
 def test_kernel_matches_reference_dense_with_blocks_and_sharing():
     # a small crowded world: many pick-ups, deposits, contacts and sensed blocks
     cfg = make_config(layout="clustered", n_resources=64, n_blocks=6, arena_half_size_m=2.4, nest_radius_m=0.3,
-                      block_region_half_m=1.6, share_detections=True, site_memory=True, team_map=True,
+                      block_region_half_m=1.6, share_detections=True, site_memory=True, site_forget_m=0.4,
+                      team_map=True,
                       recruitment=True, recruit_min_richness=1, recruit_decay_per_step=0.1, search_plan=True,
                       search_plan_gap_m=0.3, search_plan_hit_m=0.15, r_plan=0.5, max_steps=40,
                       metrics_interval=10)

@@ -61,3 +61,24 @@ def test_lookahead_searches_at_random_without_a_plan():
 def test_the_reactive_foragers_refuse_velocity_actions(cls):
     with pytest.raises(ValueError, match="action_mode"):
         cls(config=ForagingConfig(action_mode="velocity"))
+
+
+def test_a_robot_goes_back_to_its_rich_site_only_where_the_world_forgets_an_empty_one():
+    cfg = ForagingConfig(search_plan=True, site_memory=True, site_forget_m=0.3)
+    L = ObservationLayout.from_config(cfg)
+    obs = plan_obs(cfg, 3)
+    obs[0, :, L.plan] = [0.0, 2.0]
+    obs[0, 0, L.site] = [1.0, -1.0, 1.0, 3.0]  # empty, nothing sensed, a site where it sensed 3 others: back there
+    obs[0, 1, L.site] = [1.0, -1.0, 1.0, 2.0]  # a poorer site (2 < site_min_richness 3): on with the plan
+    obs[0, 2, L.site] = [1.0, -1.0, 1.0, 3.0]  # holding: home, and the rich site after the deposit
+    obs[0, 2, L.own_holding] = 1
+    obs[0, 2, :2] = [1.5, 0.0]
+    goal, kind, after = Lookahead(config=cfg).goals(obs)
+    assert kind.tolist() == [[WAYPOINT, WAYPOINT, HOME]]
+    np.testing.assert_allclose(goal[0], [[1.0, -1.0], [0.0, 2.0], [-1.5, 0.0]])
+    np.testing.assert_allclose(after[0, 2], [1.0, -1.0])
+    # the same observation where the world keeps sites found empty: the site is no goal (the robot would return
+    # to an emptied site for ever)
+    keep = ForagingConfig(search_plan=True, site_memory=True)
+    goal, kind, _ = Lookahead(config=keep).goals(obs)
+    np.testing.assert_allclose(goal[0, 0], [0.0, 2.0])
