@@ -15,9 +15,10 @@ collect. This measures two controllers with exactly the robots' actions, speed a
 * **reactive + plan**: the reactive forager (maac_sb3.scripted.Reactive) with the world option ``search_plan``,
   which senses as the robots do and follows its plan's waypoint when it senses nothing; the forager the MAAC
   rows of docs/results.md §6 are cloned from;
-* **reactive + plan + site return**: the same in a world with ``site_memory`` and ``site_forget_m`` 0.3 m (chosen
-  on the validation worlds against 0.5 m): a robot that neither holds nor senses goes back to its last pick-up site
-  if it sensed at least 3 others there, until the world forgets the site found empty.
+* **reactive + plan + site return**: the same in a world with ``site_memory`` and ``site_forget_m`` (0.3 or 0.5 m,
+  chosen on 30 validation worlds of semi-clustered, seeds 20000 onwards, by the lookahead forager): a robot that
+  neither holds nor senses goes back to its last pick-up site if it sensed at least 3 others there, until the
+  world forgets the site found empty.
 
 Each with two steerings: the axis rule (each move along the axis of the larger offset to the goal) and one step of
 lookahead (maac_sb3.scripted.reactive.lookahead_moves: the move whose next position, from the robot's velocity
@@ -37,7 +38,8 @@ from maac_sb3.scripted.reactive import (HOME, MINUS_X, MINUS_Y, PLUS_X, PLUS_Y, 
 
 CONTROLLERS = ("omniscient, axis rule", "omniscient, lookahead", "reactive + plan, axis rule",
                "reactive + plan, lookahead", "reactive + plan + site return, lookahead")
-SITE_RETURN = dict(site_memory=True, site_forget_m=0.3)  # the world options the site-returning forager needs
+FORGET_M = (0.3, 0.5)  # site_forget_m settings the site-returning forager is tried with on the validation worlds
+SELECT_WORLDS = 30  # validation worlds for that choice (the differences are a few resources: 10 worlds are too few)
 
 
 class Omniscient:
@@ -78,13 +80,13 @@ class Omniscient:
                         np.where(dy > 0, PLUS_Y, MINUS_Y)), state
 
 
-def measure(controller: str, env_id: str, seeds) -> dict:
+def measure(controller: str, env_id: str, seeds, forget_m: float = 0.0) -> dict:
     from maac_sb3.common.evaluation import run_episodes
     from maac_sb3.common.vec_env import ForagingVecEnv
     from mpe_foraging.lookup import config_for
 
-    config = config_for(env_id, max_steps=C.MAX_STEPS, search_plan=True,
-                        **(SITE_RETURN if "site return" in controller else {}))
+    site = dict(site_memory=True, site_forget_m=forget_m) if "site return" in controller else {}
+    config = config_for(env_id, max_steps=C.MAX_STEPS, search_plan=True, **site)
     venv = ForagingVecEnv(len(seeds), config=config)
     lookahead = controller.endswith("lookahead")
     if controller.startswith("omniscient"):
@@ -99,14 +101,25 @@ def measure(controller: str, env_id: str, seeds) -> dict:
 def run(episodes: int = C.EPISODES) -> str:
     from maac_sb3.common.machine import machine_line
 
+    from maac_sb3.common.seeds import validation_seeds
+
+    val = validation_seeds(SELECT_WORLDS)
+    semi = C.LAYOUT_IDS["semi-clustered"]
+    choice = {f: float(np.mean(measure(CONTROLLERS[-1], semi, val, f)["collected"])) for f in FORGET_M}
+    no_return = float(np.mean(measure("reactive + plan, lookahead", semi, val)["collected"]))
+    forget_m = max(choice, key=choice.get)
     seeds = C.SEED + np.arange(episodes)
-    cells = {(c, layout): measure(c, env_id, seeds) for c in CONTROLLERS
+    cells = {(c, layout): measure(c, env_id, seeds, forget_m) for c in CONTROLLERS
              for layout, env_id in C.LAYOUT_IDS.items()}
     C.write_csv(C.RESULTS / "forager_bounds.csv", [
         {"controller": c, "layout": layout, "collected": float(np.mean(v["collected"])),
          "ceiling": float(np.mean(v["ceiling"])), "agent_collisions": float(np.mean(v["agent_collisions"]))}
         for (c, layout), v in cells.items()])
     lines = [f"`python benchmarks/paper/forager_bounds.py --episodes {episodes}` on {machine_line()}.", "",
+             f"Choosing `site_forget_m` on {SELECT_WORLDS} validation worlds ({semi}, seeds {val[0]}..{val[-1]}), "
+             "the lookahead forager with the plan and site return: "
+             + ", ".join(f"{f} m {v:.1f}" for f, v in choice.items())
+             + f" (without site return {no_return:.1f}); chosen: {forget_m} m.", "",
              f"{C.seeds_line(episodes)} Collected by step {C.MAX_STEPS} (mean ± 95 % CI), its share of each episode's "
              "physical ceiling, and agent collisions per episode; every controller with MAAC's discrete actions, "
              "speed and physics.", "",
@@ -119,6 +132,7 @@ def run(episodes: int = C.EPISODES) -> str:
             row.append(f"{C.pm(v['collected'])} ({share:.0f} %; {np.mean(v['agent_collisions']):.0f})")
         lines.append(f"| {c} | " + " | ".join(row) + " |")
     ceiling = " | ".join(f"{np.mean(cells[CONTROLLERS[0], layout]['ceiling']):.1f}" for layout in C.LAYOUT_IDS)
+
     def mean(c, layout):
         return np.mean(cells[c, layout]["collected"])
 
