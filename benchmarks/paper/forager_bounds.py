@@ -20,12 +20,13 @@ collect. This measures two controllers with exactly the robots' actions, speed a
   neither holds nor senses goes back to its last pick-up site if it sensed at least 3 others there, until the
   world forgets the site found empty.
 
-Each with two steerings: the axis rule (each move along the axis of the larger offset to the goal) and one step of
-lookahead (maac_sb3.scripted.reactive.lookahead_moves: the move whose next position, from the robot's velocity
-under the world's damping and speed cap, lies nearest the goal's zone); the reactive forager with lookahead is
-``maac_sb3.scripted.Lookahead``.
+The first two each with two steerings, the site-returning one with lookahead only: the axis rule (each move along
+the axis of the larger offset to the goal) and one step of lookahead (maac_sb3.scripted.reactive.lookahead_moves:
+the move whose next position, from the robot's velocity under the world's damping and speed cap, lies nearest the
+goal's zone); the reactive forager with lookahead is ``maac_sb3.scripted.Lookahead``.
 
-Nothing is chosen here: both controllers are fixed. Writes benchmarks/results/paper/forager_bounds.{md,csv}.
+Only ``site_forget_m`` is chosen, on the validation worlds; the controllers are fixed, and the test worlds choose
+nothing. Writes benchmarks/results/paper/forager_bounds.{md,csv}.
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ import numpy as np
 
 NOOP, PLUS_X, MINUS_X, PLUS_Y, MINUS_Y = range(5)
 MOVES = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], np.float64)  # each action's unit acceleration
-HOME, RESOURCE, WAYPOINT, SEARCH = range(4)  # a goal's kind (Reactive.goals)
+HOME, RESOURCE, WAYPOINT, SEARCH, SITE = range(5)  # a goal's kind (Reactive.goals)
 
 
 class Reactive:
@@ -46,12 +46,12 @@ class Reactive:
         self.returns = bool(self.config.site_memory and self.config.site_forget_m > 0)
 
     def goals(self, obs):
-        """Each robot's goal offset (..., 2), its kind (..., ): HOME, RESOURCE, WAYPOINT or SEARCH (a random move,
-        no plan), and the offset it heads for after reaching it (..., 2): the waypoint after home (the nest without
-        a plan), the nest after a resource or a waypoint. In a world with ``site_memory`` and ``site_forget_m`` an
-        empty robot that senses nothing heads back to its last pick-up site (a WAYPOINT) while the world keeps it,
-        if it sensed at least ``site_min_richness`` other resources there; that site is also where it heads after
-        home."""
+        """Each robot's goal offset (..., 2), its kind (..., ): HOME, RESOURCE, WAYPOINT, SEARCH (a random move, no
+        plan) or SITE, and the offset it heads for after reaching it (..., 2): the waypoint after home (the nest
+        without a plan), the nest after a resource, a waypoint or a site. In a world with ``site_memory`` and
+        ``site_forget_m`` an empty robot that senses nothing heads back to its last pick-up site (SITE) while the
+        world keeps it, if it sensed at least ``site_min_richness`` other resources there; that site is also where
+        it heads after home."""
         L = self.layout
         nearest = L.sensed_resources(obs)[..., 0, :]
         holding = obs[..., L.own_holding] > 0.5
@@ -65,7 +65,7 @@ class Reactive:
             site = obs[..., L.site]
             back = (site[..., 2] > 0.5) & (site[..., 3] >= self.site_min_richness)
             search = np.where((back & ~holding & ~sensing)[..., None], site[..., :2], search)
-            kind = np.where(back & ~holding & ~sensing, WAYPOINT, kind)
+            kind = np.where(back & ~holding & ~sensing, SITE, kind)
             after = np.where((back & holding)[..., None], site[..., :2], after)
         goal = np.where((kind == HOME)[..., None], home, np.where((kind == RESOURCE)[..., None], nearest[..., :2],
                                                                   search))
@@ -84,10 +84,12 @@ class Reactive:
 def lookahead_moves(config, goal, kind, after, vel, rng=None):
     """:class:`Lookahead`'s steering for goal offsets ``goal`` (..., 2) of kind ``kind`` (..., ), the offsets
     ``after`` (..., 2) it heads for next and velocities ``vel`` (..., 2) in m/s: the move (1-4) per robot. A
-    SEARCH goal (no plan) gets a uniformly random move from ``rng``."""
+    SEARCH goal (no plan) gets a uniformly random move from ``rng`` (without one, the steering's move towards
+    ``goal``). A SITE's zone is ``site_forget_m``: what the world needs to see to forget a site found empty."""
     keep, dv, dt = 1.0 - config.damping, config.accel_m_s2 * config.dt_s, config.dt_s
     vmax = config.max_speed_m_s
-    zone = np.where(kind == HOME, config.deposit_radius_m, np.where(kind == WAYPOINT, config.search_plan_hit_m, 0.0))
+    zone = np.select([kind == HOME, kind == WAYPOINT, kind == SITE],
+                     [config.deposit_radius_m, config.search_plan_hit_m, config.site_forget_m], 0.0)
     zone = zone * 0.9  # a margin inside each radius: float32 rounding in the world must not decide an arrival
     goal, after, vel = (np.asarray(a, np.float64) for a in (goal, after, vel))
     best = arg = None

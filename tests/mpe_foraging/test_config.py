@@ -99,6 +99,8 @@ def test_defaults_follow_the_paper():
     assert c.r_plan == 0.0  # beyond the paper, off
     with pytest.raises(ConfigError, match="r_plan=-0.5.*>= 0"):
         make_config(search_plan=True, r_plan=-0.5)
+    with pytest.raises(ConfigError, match="site_forget_m=-0.3.*>= 0"):
+        make_config(site_memory=True, site_forget_m=-0.3)
 
 
 def test_frozen_and_replace():

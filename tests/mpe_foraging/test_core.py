@@ -239,8 +239,9 @@ def test_a_drawn_resource_count_lays_out_that_many_and_leaves_the_other_slots_em
     assert make_config().n_resources_min == 0
     np.testing.assert_array_equal(resource_counts(make_config(n_resources=96), seeds), 96)
     # the kernels and the numpy reference agree on such a world (sensing skips the empty slots)
-    picks, _ = _compare(make_config(layout="semi_clustered", n_resources=64, n_resources_min=8, arena_half_size_m=2.4,
-                                    nest_radius_m=0.3, max_steps=60, metrics_interval=20), worlds=8, steps=80)
+    picks, _, _ = _compare(make_config(layout="semi_clustered", n_resources=64, n_resources_min=8,
+                                       arena_half_size_m=2.4, nest_radius_m=0.3, max_steps=60, metrics_interval=20),
+                           worlds=8, steps=80)
     assert picks > 0
 
 
@@ -492,7 +493,7 @@ def _compare(cfg, worlds=16, steps=120, seed=0):
         w = ForagingWorld(cfg, worlds, parallel=parallel)
         w.reset(np.arange(worlds) + 100)
         np.testing.assert_allclose(_canonical(cfg, w.obs), _canonical(cfg, reference_observe(cfg, w.state)), atol=2e-5)
-        picks = deps = 0
+        picks = deps = forgets = 0
         for t in range(steps):
             if cfg.action_mode == "velocity":
                 act = rng.uniform(-0.25, 0.25, (worlds, cfg.n_agents, 2)).astype(np.float32)
@@ -519,33 +520,34 @@ def _compare(cfg, worlds=16, steps=120, seed=0):
             np.testing.assert_array_equal(res.truncated, ref[4])
             picks += res.pickups.sum()
             deps += res.deposits.sum()
+            forgets += int(((before.site[..., 2] > 0.5) & (s_ref.site[..., 2] < 0.5)).sum())
             # lockstep: continue both from the reference state, so stiff contacts cannot amplify rounding
             w.state = s_ref
-    return picks, deps
+    return picks, deps, forgets
 
 
 def test_kernel_matches_reference_semi_clustered():
-    picks, _ = _compare(make_config(layout="semi_clustered", max_steps=60, metrics_interval=20))
+    picks, _, _ = _compare(make_config(layout="semi_clustered", max_steps=60, metrics_interval=20))
     assert picks > 0
 
 
 def test_kernel_matches_reference_dense_with_blocks_and_sharing():
     # a small crowded world: many pick-ups, deposits, contacts and sensed blocks
     cfg = make_config(layout="clustered", n_resources=64, n_blocks=6, arena_half_size_m=2.4, nest_radius_m=0.3,
-                      block_region_half_m=1.6, share_detections=True, site_memory=True, site_forget_m=0.4,
+                      block_region_half_m=1.6, share_detections=True, site_memory=True, site_forget_m=1.0,
                       team_map=True,
                       recruitment=True, recruit_min_richness=1, recruit_decay_per_step=0.1, search_plan=True,
                       search_plan_gap_m=0.3, search_plan_hit_m=0.15, r_plan=0.5, max_steps=40,
                       metrics_interval=10)
-    picks, deps = _compare(cfg, worlds=8, steps=80)
-    assert picks > 10 and deps > 0
+    picks, deps, forgets = _compare(cfg, worlds=8, steps=80)
+    assert picks > 10 and deps > 0 and forgets > 0  # site_forget_m 1 m: random walkers forget a few sites
 
 
 def test_kernel_matches_reference_velocity_and_holding_reward():
     # with mid-episode starts: robots scattered, resources taken, the episode's end counting them
     cfg = make_config(layout="random", action_mode="velocity", hold_reward="holding", arena_half_size_m=2.0,
                       nest_radius_m=0.3, n_resources=40, mid_episode_starts=0.5, mid_episode_max_taken=0.9)
-    picks, deps = _compare(cfg, worlds=8, steps=80)
+    picks, deps, _ = _compare(cfg, worlds=8, steps=80)
     assert picks > 0
 
 

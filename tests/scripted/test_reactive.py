@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from maac_sb3.scripted import Lookahead, Reactive
-from maac_sb3.scripted.reactive import HOME, MINUS_X, MINUS_Y, PLUS_X, RESOURCE, WAYPOINT, lookahead_moves
+from maac_sb3.scripted.reactive import (HOME, MINUS_X, MINUS_Y, PLUS_X, PLUS_Y, RESOURCE, SITE, WAYPOINT,
+                                        lookahead_moves)
 from mpe_foraging import ForagingConfig, ObservationLayout
 
 
@@ -50,11 +51,32 @@ def test_lookahead_breaks_ties_between_arrivals_towards_where_it_heads_next():
     assert Reactive(config=cfg).predict(obs)[0].tolist() == [[MINUS_X]]
 
 
-def test_lookahead_searches_at_random_without_a_plan():
+def test_lookahead_searches_at_random_without_a_plan_and_only_then():
     cfg = ForagingConfig()
+    L = ObservationLayout.from_config(cfg)
     obs = plan_obs(cfg, 6)
+    obs[0, 0, :2] = [2.0, 0.0]  # holding, 2 m east of the nest: heads west whatever the seed
+    obs[0, 0, L.own_holding] = 1
+    obs[0, 1, L.resources][:3] = [0.0, 0.5, 1.0]  # senses a resource 0.5 m north: heads north
     actions = np.concatenate([Lookahead(seed=s, config=cfg).predict(obs)[0] for s in range(20)])
-    assert set(np.unique(actions)) == {1, 2, 3, 4}
+    assert np.all(actions[:, 0] == MINUS_X) and np.all(actions[:, 1] == PLUS_Y)
+    assert set(np.unique(actions[:, 2:])) == {1, 2, 3, 4}
+
+
+def test_the_reactive_forager_without_a_plan_keeps_its_moves_and_its_random_stream():
+    # pinned: two calls of a seeded Reactive on robots that hold, sense and search (the search's moves are the
+    # seed's stream, one draw of the whole (B, N) shape per call)
+    cfg = ForagingConfig()
+    L = ObservationLayout.from_config(cfg)
+    obs = plan_obs(cfg, 4)
+    obs[0, 0, :2] = [2.0, 0.5]
+    obs[0, 0, L.own_holding] = 1
+    obs[0, 1, L.resources][:3] = [0.1, -0.3, 1.0]
+    model = Reactive(seed=7, config=cfg)
+    draws = np.random.default_rng(7).integers(1, 5, (2, 1, 4))
+    for k in range(2):
+        actions, _ = model.predict(obs)
+        assert actions[0, :2].tolist() == [MINUS_X, 4] and actions[0, 2:].tolist() == draws[k, 0, 2:].tolist()
 
 
 @pytest.mark.parametrize("cls", [Reactive, Lookahead])
@@ -74,11 +96,30 @@ def test_a_robot_goes_back_to_its_rich_site_only_where_the_world_forgets_an_empt
     obs[0, 2, L.own_holding] = 1
     obs[0, 2, :2] = [1.5, 0.0]
     goal, kind, after = Lookahead(config=cfg).goals(obs)
-    assert kind.tolist() == [[WAYPOINT, WAYPOINT, HOME]]
+    assert kind.tolist() == [[SITE, WAYPOINT, HOME]]
     np.testing.assert_allclose(goal[0], [[1.0, -1.0], [0.0, 2.0], [-1.5, 0.0]])
     np.testing.assert_allclose(after[0, 2], [1.0, -1.0])
+    # a robot that senses a resource heads for it, and one that has no site yet keeps to its plan
+    obs[0, 0, L.resources][:3] = [0.0, 0.5, 1.0]
+    obs[0, 1, L.site] = 0.0
+    goal, kind, _ = Lookahead(config=cfg).goals(obs)
+    assert kind[0, :2].tolist() == [RESOURCE, WAYPOINT]
+    np.testing.assert_allclose(goal[0, :2], [[0.0, 0.5], [0.0, 2.0]])
+    obs[0, 0, L.resources][:3] = 0.0
     # the same observation where the world keeps sites found empty: the site is no goal (the robot would return
     # to an emptied site for ever)
+    obs[0, 1, L.site] = [1.0, -1.0, 1.0, 2.0]
     keep = ForagingConfig(search_plan=True, site_memory=True)
     goal, kind, _ = Lookahead(config=keep).goals(obs)
     np.testing.assert_allclose(goal[0, 0], [0.0, 2.0])
+    assert kind[0, 0] == WAYPOINT
+
+
+def test_a_site_counts_as_reached_within_site_forget_m():
+    # at rest, its site 0.3 m east, site_forget_m 0.4 (zone 0.9 x 0.4 = 0.36 m), the nest 1 m west: +x ends
+    # 0.1875 m from the site, +y and -y 0.320 m (inside), -x 0.4125 m (outside); of the arrivals +y and -y end
+    # nearest the nest (1.006 m against +x's 1.1125 m). A waypoint's zone (0.9 x 0.25 m) would leave only +x
+    cfg = ForagingConfig(search_plan=True, site_memory=True, site_forget_m=0.4)
+    moves = lookahead_moves(cfg, [[0.3, 0.0]], np.array([SITE]), [[-1.0, 0.0]], [[0.0, 0.0]])
+    assert moves[0] in (PLUS_Y, MINUS_Y)
+    assert lookahead_moves(cfg, [[0.3, 0.0]], np.array([WAYPOINT]), [[-1.0, 0.0]], [[0.0, 0.0]])[0] == PLUS_X
