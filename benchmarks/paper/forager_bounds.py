@@ -34,8 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from benchmarks.paper import common as C
-from maac_sb3.scripted.reactive import (HOME, MINUS_X, MINUS_Y, PLUS_X, PLUS_Y, RESOURCE, Lookahead, Reactive,
-                                        lookahead_moves)
+from maac_sb3.scripted.reactive import HOME, RESOURCE, Lookahead, Reactive, axis_moves, lookahead_moves
 
 CONTROLLERS = ("omniscient, axis rule", "omniscient, lookahead", "reactive + plan, axis rule",
                "reactive + plan, lookahead", "reactive + plan + site return, lookahead")
@@ -76,9 +75,7 @@ class Omniscient:
         if self.lookahead:
             vel = st.vel.astype(np.float64)
             return lookahead_moves(self.venv.config, goal, kind, after, vel), state
-        dx, dy = goal[..., 0], goal[..., 1]
-        return np.where(np.abs(dx) >= np.abs(dy), np.where(dx > 0, PLUS_X, MINUS_X),
-                        np.where(dy > 0, PLUS_Y, MINUS_Y)), state
+        return axis_moves(goal), state
 
 
 def measure(controller: str, env_id: str, seeds, forget_m: float = 0.0) -> dict:

@@ -73,12 +73,16 @@ class Reactive:
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         goal, kind, _ = self.goals(obs)
-        dx, dy = goal[..., 0], goal[..., 1]
-        toward = np.where(np.abs(dx) >= np.abs(dy), np.where(dx > 0, PLUS_X, MINUS_X),
-                          np.where(dy > 0, PLUS_Y, MINUS_Y))
+        toward = axis_moves(goal)
         if self.layout.plan.stop > self.layout.plan.start:
             return toward, state
         return np.where(kind == SEARCH, self.rng.integers(1, 5, toward.shape), toward), state
+
+
+def axis_moves(goal):
+    """:class:`Reactive`'s steering: per robot, the move along the axis of the larger offset of ``goal`` (..., 2)."""
+    dx, dy = goal[..., 0], goal[..., 1]
+    return np.where(np.abs(dx) >= np.abs(dy), np.where(dx > 0, PLUS_X, MINUS_X), np.where(dy > 0, PLUS_Y, MINUS_Y))
 
 
 def lookahead_moves(config, goal, kind, after, vel, rng=None):
