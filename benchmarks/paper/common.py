@@ -671,9 +671,10 @@ def save_figure(fig, ax, name: str, ylabel: str | None = None, title: str | None
 
 
 def cli(run, doc: str) -> None:
-    """``python <experiment>.py [--episodes N]``: run it and print its markdown."""
+    """``python <experiment>.py [--episodes N]``: run it and print its markdown (N defaults to ``run``'s default)."""
     import argparse
+    import inspect
 
     p = argparse.ArgumentParser(description=doc.split("\n")[0])
-    p.add_argument("--episodes", type=int, default=EPISODES)
+    p.add_argument("--episodes", type=int, default=inspect.signature(run).parameters["episodes"].default)
     print(run(p.parse_args().episodes))

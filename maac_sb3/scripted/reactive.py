@@ -85,30 +85,46 @@ def axis_moves(goal):
     return np.where(np.abs(dx) >= np.abs(dy), np.where(dx > 0, PLUS_X, MINUS_X), np.where(dy > 0, PLUS_Y, MINUS_Y))
 
 
-def lookahead_moves(config, goal, kind, after, vel, rng=None):
-    """:class:`Lookahead`'s steering for goal offsets ``goal`` (..., 2) of kind ``kind`` (..., ), the offsets
-    ``after`` (..., 2) it heads for next and velocities ``vel`` (..., 2) in m/s: the move (1-4) per robot. A
-    SEARCH goal (no plan) gets a uniformly random move from ``rng`` (without one, the steering's move towards
-    ``goal``). A SITE's zone is ``site_forget_m``: what the world needs to see to forget a site found empty."""
-    keep, dv, dt = 1.0 - config.damping, config.accel_m_s2 * config.dt_s, config.dt_s
-    vmax = config.max_speed_m_s
+def next_velocity(config, vel, move):
+    """The velocity (..., 2) after one step of ``move`` (an action 0-4, or an array of them) from ``vel`` (..., 2) in
+    m/s, under MPE's damping and the speed cap, as the world steps it (without collisions)."""
+    v = (1.0 - config.damping) * vel + config.accel_m_s2 * config.dt_s * MOVES[move]
+    speed = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.where(speed > config.max_speed_m_s, v * (config.max_speed_m_s / np.maximum(speed, 1e-12)), v)
+
+
+def goal_zone(config, kind):
+    """The radius (..., ) round a goal of kind ``kind`` within which the world counts an arrival, with a margin inside
+    it (float32 rounding in the world must not decide an arrival): the deposit radius for HOME, the plan's hit radius
+    for a WAYPOINT, ``site_forget_m`` for a SITE (what the world needs to forget a site found empty); 0 for a
+    RESOURCE, which :func:`shortfall` measures against the pick-up radius round the swept path."""
     zone = np.select([kind == HOME, kind == WAYPOINT, kind == SITE],
                      [config.deposit_radius_m, config.search_plan_hit_m, config.site_forget_m], 0.0)
-    zone = zone * 0.9  # a margin inside each radius: float32 rounding in the world must not decide an arrival
+    return zone * 0.9
+
+
+def shortfall(config, goal, kind, zone, step):
+    """How far (..., ) a step ``step`` (..., 2) from the robot ends short of arriving at its goal offset ``goal``
+    (..., 2): 0 where it arrives. A resource is picked up where the swept path passes within the pick-up radius."""
+    end = np.linalg.norm(goal - step, axis=-1)
+    t = np.clip((goal * step).sum(-1) / np.maximum((step * step).sum(-1), 1e-12), 0.0, 1.0)
+    swept = np.linalg.norm(goal - t[..., None] * step, axis=-1)
+    return np.where(kind == RESOURCE, np.where(swept < 0.9 * config.pickup_radius_m, 0.0, end),
+                    np.maximum(end - zone, 0.0))
+
+
+def lookahead_moves(config, goal, kind, after, vel, rng=None):
+    """:class:`Lookahead`'s steering for goal offsets ``goal`` (..., 2) of kind ``kind`` (..., ), the offsets
+    ``after`` (..., 2) it heads for next and velocities ``vel`` (..., 2) in m/s: the move (1-4) per robot whose
+    next position arrives at the goal's zone (:func:`goal_zone`) or ends nearest it, ties towards ``after``. A
+    SEARCH goal (no plan) gets a uniformly random move from ``rng`` (without one, the steering's move towards
+    ``goal``)."""
+    zone = goal_zone(config, kind)
     goal, after, vel = (np.asarray(a, np.float64) for a in (goal, after, vel))
     best = arg = None
     for a in range(1, 5):
-        v = keep * vel + dv * MOVES[a]
-        speed = np.linalg.norm(v, axis=-1, keepdims=True)
-        v = np.where(speed > vmax, v * (vmax / np.maximum(speed, 1e-12)), v)
-        step = v * dt
-        end = np.linalg.norm(goal - step, axis=-1)
-        # a resource is picked up where the swept path passes within the pick-up radius
-        t = np.clip((goal * step).sum(-1) / np.maximum((step * step).sum(-1), 1e-12), 0.0, 1.0)
-        swept = np.linalg.norm(goal - t[..., None] * step, axis=-1)
-        short = np.where(kind == RESOURCE, np.where(swept < 0.9 * config.pickup_radius_m, 0.0, end),
-                         np.maximum(end - zone, 0.0))
-        cost = 1000.0 * short + np.linalg.norm(after - step, axis=-1)
+        step = next_velocity(config, vel, a) * config.dt_s
+        cost = 1000.0 * shortfall(config, goal, kind, zone, step) + np.linalg.norm(after - step, axis=-1)
         if best is None:
             best, arg = cost, np.full(cost.shape, a)
         else:

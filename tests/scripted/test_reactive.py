@@ -5,7 +5,7 @@ import pytest
 
 from maac_sb3.scripted import Lookahead, Reactive
 from maac_sb3.scripted.reactive import (HOME, MINUS_X, MINUS_Y, PLUS_X, PLUS_Y, RESOURCE, SITE, WAYPOINT,
-                                        lookahead_moves)
+                                        goal_zone, lookahead_moves, next_velocity, shortfall)
 from mpe_foraging import ForagingConfig, ObservationLayout
 
 
@@ -36,6 +36,26 @@ def test_lookahead_takes_the_move_whose_next_position_is_nearest_the_goal():
     # 0.698 m from it; -x 0.857 m, +y (capped) 0.820 m
     moves = lookahead_moves(cfg, [[0.5, -0.45]], np.array([RESOURCE]), [[0.0, 0.0]], [[0.0, 2.0]])
     assert moves.tolist() == [MINUS_Y]
+
+
+def test_next_velocity_damps_accelerates_and_caps_as_the_world_does():
+    cfg = ForagingConfig()
+    # moving north at the 2 m/s cap: 0.75 x 2 = 1.5 m/s kept, 11.25 m/s^2 x 0.1 s = 1.125 m/s added
+    v = next_velocity(cfg, np.array([[0.0, 2.0]] * 3), np.array([PLUS_X, MINUS_Y, PLUS_Y]))
+    np.testing.assert_allclose(v, [[1.125, 1.5], [0.0, 0.375], [0.0, 2.0]])  # 2.625 north is capped to 2
+
+
+def test_shortfall_is_zero_where_the_world_counts_an_arrival():
+    cfg = ForagingConfig(search_plan=True)
+    kind = np.array([RESOURCE, RESOURCE, HOME, WAYPOINT])
+    zone = goal_zone(cfg, kind)
+    np.testing.assert_allclose(zone, [0.0, 0.0, 0.9 * 0.585, 0.9 * 0.25])
+    goal = np.array([[0.5, 0.08], [1.5, 0.0], [-1.0, 0.0], [0.0, 0.5]])
+    step = np.array([[1.0, 0.0], [1.0, 0.0], [-0.2, 0.0], [0.0, 0.2]])
+    # the swept path passes 0.08 m from the first resource (inside 0.9 x the 0.1 m pick-up radius); the second lies
+    # 0.5 m beyond the step's end; home is 0.8 m away after the step, 0.2735 m outside its zone; the waypoint 0.3 m,
+    # 0.075 m outside its zone
+    np.testing.assert_allclose(shortfall(cfg, goal, kind, zone, step), [0.0, 0.5, 0.8 - 0.5265, 0.3 - 0.225])
 
 
 def test_lookahead_breaks_ties_between_arrivals_towards_where_it_heads_next():

@@ -1,0 +1,210 @@
+"""What else the plan-following forager could do with what its robots observe: variants on the validation worlds.
+
+    python benchmarks/paper/forager_variants.py [--episodes 30]
+
+Issue 16 asks for 170 by step 1000 on the semi-clustered test worlds. The best script so far, the lookahead forager
+with the search plan and site return (maac_sb3.scripted.Lookahead in a world with ``search_plan``, ``site_memory``
+and ``site_forget_m`` 0.3; benchmarks/paper/forager_bounds.py), collects 168.5 there, and MAAC cloned from a
+forager holds its level without adding to it (docs/results.md §6). So a learned forager at 170 needs a better
+forager to learn from, or a policy that finds what the script misses. This tries, on the validation worlds only
+(semi-clustered, seeds 20000 onwards; the test worlds choose nothing), one change at a time to that forager:
+
+* **deeper steering**: each of the four first moves followed by greedy one-step-lookahead moves for ``H`` steps in
+  all, the move that arrives soonest taken (the omniscient forager of forager_bounds.py too, which knows where every
+  resource is, so steering is all that differs);
+* **site return's threshold**: the least number of other resources sensed at a pick-up that sends a robot back
+  (3 by default);
+* **nest-weighted choice**: among the sensed resources, the one with the least distance from the robot plus ``w``
+  times its distance from the nest, instead of the nearest;
+* **following recruitment** (world option ``recruitment``): a robot that would head for its waypoint heads for the
+  nearest rich site a teammate reported, when the report's strength is at least a threshold (fresh reports only at
+  0.95) and it lies within ``d`` m;
+* **pooled sensing**, a bound on shared detections (it reads the world's state, which no observation carries):
+  a robot that would head for its waypoint takes the nearest resource within ``d`` m that any teammate senses and no
+  other robot is heading for.
+
+Writes benchmarks/results/paper/forager_variants.{md,csv}.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from benchmarks.paper import common as C
+from benchmarks.paper.forager_bounds import Omniscient
+from maac_sb3.scripted.reactive import (RESOURCE, SITE, WAYPOINT, Lookahead, goal_zone, lookahead_moves,
+                                        next_velocity, shortfall)
+
+ENV_ID = C.LAYOUT_IDS["semi-clustered"]
+WORLD = dict(max_steps=C.MAX_STEPS, search_plan=True, site_memory=True, site_forget_m=0.3)  # forager_bounds' choice
+
+
+def rollout_moves(config, goal, kind, after, vel, horizon: int):
+    """Per robot, the first move (1-4) that, followed by ``lookahead_moves`` for ``horizon`` steps in all, reaches
+    the goal's zone soonest (ties towards ``after`` at arrival); where none arrives, the one that ends nearest."""
+    zone = goal_zone(config, kind)
+    goal, after, vel = (np.asarray(a, np.float64) for a in (goal, after, vel))
+    best = arg = None
+    for a in range(1, 5):
+        g, af, v = goal, after, vel
+        arrived = np.full(kind.shape, np.inf)
+        left = np.zeros(kind.shape)
+        for h in range(horizon):
+            move = np.full(kind.shape, a) if h == 0 else lookahead_moves(config, g, kind, af, v)
+            v = next_velocity(config, v, move)
+            step = v * config.dt_s
+            new = (shortfall(config, g, kind, zone, step) == 0) & ~np.isfinite(arrived)
+            left = np.where(new, np.linalg.norm(af - step, axis=-1), left)
+            arrived = np.where(new, h, arrived)
+            g, af = g - step, af - step
+        rest = np.maximum(np.linalg.norm(g, axis=-1) - zone, 0.0) / (config.max_speed_m_s * config.dt_s)
+        cost = np.where(np.isfinite(arrived), arrived + 0.01 * left, horizon + rest)
+        if best is None:
+            best, arg = cost, np.full(cost.shape, a)
+        else:
+            arg = np.where(cost < best - 1e-9, a, arg)
+            best = np.minimum(cost, best)
+    return arg
+
+
+class Variant(Lookahead):
+    """The lookahead forager with one of the changes of the module docstring (the defaults change nothing)."""
+
+    def __init__(self, config, horizon=1, site_min_richness=3, nest_weight=0.0, recruit=None, pooled_m=None,
+                 venv=None):
+        super().__init__(config=config, site_min_richness=site_min_richness)
+        self.horizon, self.nest_weight, self.recruit, self.pooled_m, self.venv = (horizon, nest_weight, recruit,
+                                                                                 pooled_m, venv)
+
+    def goals(self, obs):
+        goal, kind, after = super().goals(obs)
+        L = self.layout
+        if self.nest_weight:
+            sensed = L.sensed_resources(obs)
+            to_nest = np.hypot(sensed[..., 0] + obs[..., None, 0], sensed[..., 1] + obs[..., None, 1])
+            cost = np.where(sensed[..., 2] > 0, np.hypot(sensed[..., 0], sensed[..., 1]) + self.nest_weight * to_nest,
+                            np.inf)
+            pick = np.take_along_axis(sensed[..., :2], np.argmin(cost, -1)[..., None, None], -2)[..., 0, :]
+            goal = np.where((kind == RESOURCE)[..., None], pick, goal)
+        if self.recruit is not None:
+            strength, within = self.recruit
+            rec = obs[..., L.recruit]
+            d = np.hypot(rec[..., 0], rec[..., 1])
+            use = (kind == WAYPOINT) & (rec[..., 2] > 0.5) & (rec[..., 3] >= strength) & (d > 0.3) & (d < within)
+            goal = np.where(use[..., None], rec[..., :2], goal)
+            kind = np.where(use, SITE, kind)
+        if self.pooled_m is not None:
+            self._pool(goal, kind)
+        return goal, kind, after
+
+    def _pool(self, goal, kind):
+        st = self.venv.world.state
+        radius = self.config.sensing_radius_m
+        for b in range(st.pos.shape[0]):
+            ground = st.res_pos[b][st.res_status[b] == 0]
+            if not ground.size:
+                continue
+            offset = ground[None] - st.pos[b][:, None]
+            d = np.hypot(offset[..., 0], offset[..., 1])  # (N, ground)
+            free = (d < radius).any(0)
+            for i in np.flatnonzero(kind[b] == RESOURCE):  # what the sensing robots head for is taken
+                free[np.argmin(np.where(free, d[i], np.inf))] = False
+            for i in np.flatnonzero(kind[b] == WAYPOINT):
+                dist = np.where(free & (d[i] < self.pooled_m), d[i], np.inf)
+                k = int(np.argmin(dist))
+                if np.isfinite(dist[k]):
+                    free[k] = False
+                    goal[b, i], kind[b, i] = offset[i, k], RESOURCE
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        if self.horizon == 1:
+            return super().predict(obs, state)
+        goal, kind, after = self.goals(obs)
+        return rollout_moves(self.config, goal, kind, after, obs[..., self.layout.own_vel], self.horizon), state
+
+
+class DeepOmniscient(Omniscient):
+    """forager_bounds' omniscient forager with :func:`rollout_moves` for its steering."""
+
+    def __init__(self, venv, horizon: int):
+        super().__init__(venv, lookahead=True)
+        self.horizon = horizon
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        import benchmarks.paper.forager_bounds as fb
+
+        one_step = fb.lookahead_moves
+        fb.lookahead_moves = lambda config, goal, kind, after, vel: rollout_moves(config, goal, kind, after, vel,
+                                                                                   self.horizon)
+        try:
+            return super().predict(obs, state)
+        finally:
+            fb.lookahead_moves = one_step
+
+
+# (group, label, world options beyond WORLD, the forager's options; "omniscient": the forager_bounds one)
+VARIANTS = [
+    ("baseline", "lookahead + plan + site return (forager_bounds' best)", {}, {}),
+    *(("deeper steering", f"{h}-step rollout steering", {}, dict(horizon=h)) for h in (2, 3, 6)),
+    ("deeper steering", "omniscient, one-step lookahead", {}, dict(omniscient=1)),
+    ("deeper steering", "omniscient, 4-step rollout steering", {}, dict(omniscient=4)),
+    *(("site return", f"back to a site with at least {k} others sensed", {}, dict(site_min_richness=k))
+      for k in (1, 2, 5, 8)),
+    *(("nest-weighted choice", f"nearest by distance + {w} x distance to the nest", {}, dict(nest_weight=w))
+      for w in (0.5, 1.0)),
+    *(("recruitment", f"reports of strength >= {s} within {d} m", dict(recruitment=True), dict(recruit=(s, d)))
+      for s in (0.95, 0.85, 0.7, 0.5) for d in (2.0, 99.0)),
+    *(("pooled sensing (bound)", f"any teammate's detection within {d} m", {}, dict(pooled_m=d))
+      for d in (1.5, 3.0, 99.0)),
+]
+
+
+def measure(world: dict, options: dict, seeds) -> dict:
+    from maac_sb3.common.evaluation import run_episodes
+    from maac_sb3.common.vec_env import ForagingVecEnv
+    from mpe_foraging.lookup import config_for
+
+    config = config_for(ENV_ID, **WORLD, **world)
+    venv = ForagingVecEnv(len(seeds), config=config)
+    options = dict(options)
+    horizon = options.pop("omniscient", None)
+    if horizon == 1:
+        model = Omniscient(venv, lookahead=True)
+    elif horizon:
+        model = DeepOmniscient(venv, horizon)
+    else:
+        model = Variant(config, venv=venv, **options)
+    res = run_episodes(model, seeds, env=venv, config=config)
+    return {"collected": res.collected_at[:, -1], "agent_collisions": res.agent_collisions}
+
+
+def run(episodes: int = 30) -> str:
+    from maac_sb3.common.machine import machine_line
+    from maac_sb3.common.seeds import validation_seeds
+
+    seeds = validation_seeds(episodes)
+    cells = [(group, label, measure(world, options, seeds)) for group, label, world, options in VARIANTS]
+    base = float(np.mean(cells[0][2]["collected"]))
+    C.write_csv(C.RESULTS / "forager_variants.csv", [
+        {"group": g, "variant": label, "collected": float(np.mean(v["collected"])),
+         "paired_change": float(np.mean(v["collected"] - cells[0][2]["collected"])),
+         "agent_collisions": float(np.mean(v["agent_collisions"]))} for g, label, v in cells])
+    lines = [f"`python benchmarks/paper/forager_variants.py --episodes {episodes}` on {machine_line()}.", "",
+             f"{episodes} validation worlds of {ENV_ID} (seeds {seeds[0]}..{seeds[-1]}; the test worlds choose "
+             f"nothing), 1000-step episodes. Collected by step {C.MAX_STEPS} (mean ± 95 % CI over worlds), the paired "
+             "change against the baseline on the same worlds (mean ± 95 % CI), agent collisions per episode.", "",
+             "| change | variant | collected | paired change | agent collisions |", "|---|---|---:|---:|---:|"]
+    for group, label, v in cells:
+        diff = v["collected"] - cells[0][2]["collected"]
+        change = "–" if group == "baseline" else C.pm(diff)
+        lines.append(f"| {group} | {label} | {C.pm(v['collected'])} | {change} | "
+                     f"{np.mean(v['agent_collisions']):.1f} |")
+    best = max(cells[1:], key=lambda c: np.mean(c[2]["collected"]) if "omniscient" not in c[1] else -np.inf)
+    lines += ["", f"Baseline {base:.1f}; the best variant a robot could run from its observation: {best[1]} "
+              f"({np.mean(best[2]['collected']):.1f})."]
+    return C.write_md(C.RESULTS / "forager_variants.md", "Variants of the plan-following forager (validation "
+                      "worlds)", lines)
+
+
+if __name__ == "__main__":
+    C.cli(run, __doc__)
