@@ -537,3 +537,22 @@ def test_the_buffer_row_of_another_seed_is_shown_beside_its_grid_row_pair():
     assert table[1].split(" | ")[1:] == ["70.0 ± 1.0", "30.0 ± 1.0", "71.0 ± 1.0", "31.0 ± 1.0", "72.0 ± 1.0",
                                          "32.0 ± 1.0 |"]
     assert A.paired_table({"n48_buffer_1_5M_s3": rows("n48_buffer_1_5M_s3", 70)}, episodes=1) == []  # no pair yet
+
+
+def test_the_forager_preset_is_its_grid_row_and_nothing_else():
+    """maac_forager.yml is the paper preset with what the grid row test_world_lookahead_bc changes."""
+    import ast
+
+    import yaml
+
+    from benchmarks.paper.ablations import ABLATIONS
+
+    hyper = C.ROOT / "maac_sb3" / "hyperparams"
+    row = ABLATIONS["test_world_lookahead_bc"]
+    for env_id in ("ForagingRandom-v0", "ForagingSemiClustered-v0", "ForagingClustered-v0"):
+        paper = yaml.safe_load((hyper / "maac.yml").read_text())[env_id]
+        expected = {**paper, "n_timesteps": row.budget}
+        expected["env_kwargs"] = {**paper["env_kwargs"], **{k: ast.literal_eval(v) for k, v in
+                                                            (kv.split(":", 1) for kv in row.env_kwargs)}}
+        expected.update({k: ast.literal_eval(v) for k, v in (kv.split(":", 1) for kv in row.params)})
+        assert yaml.safe_load((hyper / "maac_forager.yml").read_text())[env_id] == expected
