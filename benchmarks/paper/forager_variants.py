@@ -19,6 +19,10 @@ forager to learn from, or a policy that finds what the script misses. This tries
 * **following recruitment** (world option ``recruitment``): a robot that would head for its waypoint heads for the
   nearest rich site a teammate reported, when the report's strength is at least a threshold (fresh reports only at
   0.95) and it lies within ``d`` m;
+* **a memory of sightings** (kept by the script, as a recurrent actor could): a robot carrying a resource home
+  remembers the sensed resource nearest the nest on its way when it senses at least ``k`` at once, keeps the one
+  nearest the nest, heads there after the deposit in its waypoint's place (or before its site too), and forgets it
+  when it finds nothing there;
 * **pooled sensing**, a bound on shared detections (it reads the world's state, which no observation carries):
   a robot that would head for its waypoint takes the nearest resource within ``d`` m that any teammate senses and no
   other robot is heading for.
@@ -71,10 +75,11 @@ class Variant(Lookahead):
     """The lookahead forager with one of the changes of the module docstring (the defaults change nothing)."""
 
     def __init__(self, config, horizon=1, site_min_richness=3, nest_weight=0.0, recruit=None, pooled_m=None,
-                 venv=None):
+                 sightings=None, venv=None):
         super().__init__(config=config, site_min_richness=site_min_richness)
         self.horizon, self.nest_weight, self.recruit, self.pooled_m, self.venv = (horizon, nest_weight, recruit,
                                                                                  pooled_m, venv)
+        self.sightings, self.memory = sightings, None  # (before the site too, least sensed at once); (B, N, 3)
 
     def goals(self, obs):
         goal, kind, after = super().goals(obs)
@@ -95,7 +100,36 @@ class Variant(Lookahead):
             kind = np.where(use, SITE, kind)
         if self.pooled_m is not None:
             self._pool(goal, kind)
+        if self.sightings is not None:
+            goal, kind, after = self._sighted(obs, goal, kind, after)
         return goal, kind, after
+
+    def _sighted(self, obs, goal, kind, after):
+        L = self.layout
+        first, least = self.sightings
+        pos = obs[..., :2].astype(np.float64)
+        if self.memory is None:
+            self.memory = np.zeros(pos.shape[:2] + (3,))  # x, y, remembered
+        mem = self.memory
+        sensed = L.sensed_resources(obs)
+        holding = obs[..., L.own_holding] > 0.5
+        seen = sensed[..., 2] > 0
+        at = pos[..., None, :] + sensed[..., :2]
+        to_nest = np.where(seen, np.hypot(at[..., 0], at[..., 1]), np.inf)
+        k = np.argmin(to_nest, -1)
+        spot = np.take_along_axis(at, k[..., None, None], -2)[..., 0, :]
+        nearer = np.take_along_axis(to_nest, k[..., None], -1)[..., 0] < np.hypot(mem[..., 0], mem[..., 1])
+        new = holding & (seen.sum(-1) >= least) & ((mem[..., 2] < 0.5) | nearer)
+        mem[..., :2] = np.where(new[..., None], spot, mem[..., :2])
+        mem[..., 2] = np.where(new, 1.0, mem[..., 2])
+        offset = mem[..., :2] - pos
+        there = np.hypot(offset[..., 0], offset[..., 1]) < self.config.site_forget_m
+        mem[..., 2] = np.where(~holding & ~seen.any(-1) & there, 0.0, mem[..., 2])
+        known = mem[..., 2] > 0.5
+        use = known & ((kind == WAYPOINT) | ((kind == SITE) & first))
+        heads_on = holding & known & (first | (after == obs[..., L.plan]).all(-1))  # after the deposit
+        return (np.where(use[..., None], offset, goal), np.where(use, SITE, kind),
+                np.where(heads_on[..., None], offset, after))
 
     def _pool(self, goal, kind):
         st = self.venv.world.state
@@ -154,6 +188,8 @@ VARIANTS = [
       for w in (0.5, 1.0)),
     *(("recruitment", f"reports of strength >= {s} within {d} m", dict(recruitment=True), dict(recruit=(s, d)))
       for s in (0.95, 0.85, 0.7, 0.5) for d in (2.0, 99.0)),
+    *(("memory of sightings", f"at least {k} sensed at once, {'before' if first else 'after'} the site",
+       {}, dict(sightings=(first, k))) for first in (False, True) for k in (1, 3)),
     *(("pooled sensing (bound)", f"any teammate's detection within {d} m", {}, dict(pooled_m=d))
       for d in (1.5, 3.0, 99.0)),
 ]
