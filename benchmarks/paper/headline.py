@@ -7,7 +7,9 @@ model once): every committed training seed of maac_semi (maac_semi, maac_semi_s1
 checkpoint on the validation worlds and by its last, from the runs' committed policy snapshots
 (benchmarks/paper/models/<run>/<transitions>.pt), acting by argmax and sampled, on the test worlds of the three
 layouts; a cell is the mean over the seeds with a 95 % CI over the seeds' means. CPFA's and DDSA's rows come from
-the experiments' CSVs in benchmarks/results/paper/ (Table II, Fig. 6, Fig. 8). Writes headline.{md,csv};
+the experiments' CSVs in benchmarks/results/paper/ (Table II, Fig. 6, Fig. 8). Beyond the paper, the preset
+maac_forager (the grid row test_world_lookahead_bc, maac_sb3/hyperparams/maac_forager.yml) gets a row from
+beyond.csv (benchmarks/paper/beyond.py) once it has three training seeds. Writes headline.{md,csv};
 tests/test_results_docs.py checks that the README quotes it.
 """
 
@@ -21,6 +23,8 @@ CONTROLLERS = ("CPFA", "DDSA")  # from the experiments' CSVs; MAAC's rows are me
 MAAC_GROUP = "maac_semi"  # MAAC trained on semi-clustered, with its seed runs maac_semi_s3, maac_semi_s4
 PAPER = {"MAAC": "133.58 (+9.1 % / -11.3 %)", "CPFA": "73.89 (-21.9 % / -30.7 %)"}
 WHICH = C.WHICH
+FORAGER_GROUP = "test_world_lookahead_bc"  # the preset maac_forager's grid row (its seeds: <row>_s1, <row>_s2)
+FORAGER_SEEDS = 3  # what the README states holds over three training seeds
 
 
 def read(name: str) -> list[dict]:
@@ -69,6 +73,20 @@ def maac_line(row: dict, blocks: str) -> str:
             f"{row['agent_collisions_mean']:.1f} | {blocks} |")
 
 
+def forager_line(beyond: list[dict]) -> str | None:
+    """The maac_forager preset's row from beyond.csv (best on validation, argmax), once it has FORAGER_SEEDS
+    seeds; None before."""
+    got = {r["layout"]: r for r in beyond if r["group"] == FORAGER_GROUP and r["mode"] == "argmax"}
+    if any(d not in got or int(got[d]["seeds"]) < FORAGER_SEEDS for d in C.LAYOUT_IDS):
+        return None
+    semi = float(got["semi-clustered"]["collected_mean"])
+    change = [100 * (float(got[d]["collected_mean"]) - semi) / semi for d in ("random", "clustered")]
+    seeds = got["semi-clustered"]["seeds"]
+    return (f"| MAAC from the lookahead forager (maac_forager), best on validation ({seeds} training seeds) | "
+            f"{semi:.1f} ± {float(got['semi-clustered']['collected_ci95']):.1f} ({change[0]:+.1f} % / "
+            f"{change[1]:+.1f} %) | – | {float(got['semi-clustered']['agent_collisions_mean']):.1f} | – |")
+
+
 def table(episodes: int) -> tuple[list[str], list[dict]]:
     t2, f8 = read("table2"), read("fig8")
     lines = ["| controller | collected by step 1000, semi-clustered (random / clustered change) | paper | agent "
@@ -77,6 +95,9 @@ def table(episodes: int) -> tuple[list[str], list[dict]]:
     for row in maac:
         label = f"MAAC{' sampled' if row['mode'] == 'sampled' else ''}, {WHICH[row['selection']]}"
         lines.append(maac_line(row, cell(f8, "block_collisions_mean", controller=label)))
+    forager = forager_line(read("beyond"))
+    if forager is not None:
+        lines.append(forager)
     f6 = read("fig6")
     for k in CONTROLLERS:
         semi = cell(t2, "collected_mean", controller=k, distribution="semi-clustered")
@@ -97,7 +118,11 @@ def run(episodes: int = C.EPISODES) -> str:
     C.write_csv(C.RESULTS / "headline.csv", maac)
     lines = [C.seeds_line(episodes), "", *lines, *C.seeds_note(C.maac_entries(MAAC_GROUP)), "",
              "MAAC is trained on semi-clustered. Its block collisions are maac_blocks' (Fig. 8). CPFA and DDSA come "
-             "from Table II and Fig. 6. docs/results.md has every experiment."]
+             "from Table II and Fig. 6. docs/results.md has every experiment.",
+             *(["", "Beyond the paper, MAAC from the lookahead forager (preset maac_forager: the search plan, cloned "
+                "from a script and held by a cloning term, trained on 256 resources in 1000-step episodes) is from "
+                "beyond.md (benchmarks/paper/beyond.py), over its training seeds by argmax."]
+               if forager_line(read("beyond")) else [])]
     return C.write_md(C.RESULTS / "headline.md", "Headline: the paper's experiments on our world", lines)
 
 

@@ -556,3 +556,17 @@ def test_the_forager_preset_is_its_grid_row_and_nothing_else():
                                                             (kv.split(":", 1) for kv in row.env_kwargs)}}
         expected.update({k: ast.literal_eval(v) for k, v in (kv.split(":", 1) for kv in row.params)})
         assert yaml.safe_load((hyper / "maac_forager.yml").read_text())[env_id] == expected
+
+
+def test_the_headline_gains_the_forager_preset_only_with_three_seeds():
+    from benchmarks.paper import headline as H
+
+    def rows(seeds):
+        return [dict(group=H.FORAGER_GROUP, mode=mode, layout=layout, seeds=str(seeds), collected_mean=str(mean),
+                     collected_ci95="2.0", agent_collisions_mean="50.0")
+                for mode in ("argmax", "sampled")
+                for layout, mean in (("random", 176.0), ("semi-clustered", 160.0), ("clustered", 152.0))]
+
+    assert H.forager_line(rows(2)) is None and H.forager_line([]) is None
+    line = H.forager_line(rows(3))
+    assert "(3 training seeds)" in line and "| 160.0 ± 2.0 (+10.0 % / -5.0 %) |" in line and "| 50.0 |" in line
