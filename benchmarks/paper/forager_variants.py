@@ -16,16 +16,18 @@ forager to learn from, or a policy that finds what the script misses. This tries
   (3 by default);
 * **nest-weighted choice**: among the sensed resources, the one with the least distance from the robot plus ``w``
   times its distance from the nest, instead of the nearest;
-* **following recruitment** (world option ``recruitment``): a robot that would head for its waypoint heads for the
-  nearest rich site a teammate reported, when the report's strength is at least a threshold (fresh reports only at
-  0.95) and it lies within ``d`` m;
+* **following recruitment** (world option ``recruitment``): a robot that would head for its waypoint takes the
+  nearest rich site a teammate reported as its target, when the report's strength is at least a threshold (fresh
+  reports only at 0.95) and it lies within ``d`` m, and keeps it (the script remembers it) until it picks a resource
+  up or reaches the site and senses nothing there; a site it found empty it does not take again (the world keeps a
+  report until it fades);
 * **a memory of sightings** (kept by the script, as a recurrent actor could): a robot carrying a resource home
   remembers the sensed resource nearest the nest on its way when it senses at least ``k`` at once, keeps the one
   nearest the nest, heads there after the deposit in its waypoint's place (or before its site too), and forgets it
   when it finds nothing there;
-* **pooled sensing**, a bound on shared detections (it reads the world's state, which no observation carries):
-  a robot that would head for its waypoint takes the nearest resource within ``d`` m that any teammate senses and no
-  other robot is heading for.
+* **pooled detections**, used greedily (it reads the world's state, which no observation carries): a robot that
+  would head for its waypoint takes the nearest resource within ``d`` m that any teammate senses and no other robot
+  is heading for.
 
 Writes benchmarks/results/paper/forager_variants.{md,csv}.
 """
@@ -79,7 +81,17 @@ class Variant(Lookahead):
         super().__init__(config=config, site_min_richness=site_min_richness)
         self.horizon, self.nest_weight, self.recruit, self.pooled_m, self.venv = (horizon, nest_weight, recruit,
                                                                                  pooled_m, venv)
-        self.sightings, self.memory = sightings, None  # (before the site too, least sensed at once); (B, N, 3)
+        self.sightings = sightings  # (before the site too, least sensed at once)
+        self.memory = self.target = None  # (B, N, 3): x, y, held; the sighting, and the recruited site (with the
+        self.emptied = None  # (B, N, 2): the last recruited site found empty)
+
+    def _reset(self, shape, episode_start):
+        if self.memory is None or self.memory.shape[:2] != shape:
+            self.memory, self.target = np.zeros(shape + (3,)), np.zeros(shape + (3,))
+            self.emptied = np.full(shape + (2,), np.inf)
+        elif episode_start is not None:
+            start = np.asarray(episode_start, bool)
+            self.memory[start], self.target[start], self.emptied[start] = 0.0, 0.0, np.inf
 
     def goals(self, obs):
         goal, kind, after = super().goals(obs)
@@ -92,24 +104,39 @@ class Variant(Lookahead):
             pick = np.take_along_axis(sensed[..., :2], np.argmin(cost, -1)[..., None, None], -2)[..., 0, :]
             goal = np.where((kind == RESOURCE)[..., None], pick, goal)
         if self.recruit is not None:
-            strength, within = self.recruit
-            rec = obs[..., L.recruit]
-            d = np.hypot(rec[..., 0], rec[..., 1])
-            use = (kind == WAYPOINT) & (rec[..., 2] > 0.5) & (rec[..., 3] >= strength) & (d > 0.3) & (d < within)
-            goal = np.where(use[..., None], rec[..., :2], goal)
-            kind = np.where(use, SITE, kind)
+            goal, kind = self._recruited(obs, goal, kind)
         if self.pooled_m is not None:
             self._pool(goal, kind)
         if self.sightings is not None:
             goal, kind, after = self._sighted(obs, goal, kind, after)
         return goal, kind, after
 
+    def _recruited(self, obs, goal, kind):
+        L = self.layout
+        strength, within = self.recruit
+        pos = obs[..., :2].astype(np.float64)
+        rec = obs[..., L.recruit].astype(np.float64)
+        tgt = self.target
+        holding = obs[..., L.own_holding] > 0.5
+        sensing = L.sensed_resources(obs)[..., 0, 2] > 0
+        site = pos + rec[..., :2]
+        fresh = np.hypot(*(site - self.emptied).transpose(2, 0, 1)) > self.config.site_forget_m
+        take = ((kind == WAYPOINT) & (tgt[..., 2] < 0.5) & (rec[..., 2] > 0.5) & (rec[..., 3] >= strength)
+                & (np.hypot(rec[..., 0], rec[..., 1]) < within) & fresh)
+        tgt[..., :2] = np.where(take[..., None], site, tgt[..., :2])
+        tgt[..., 2] = np.where(take | (tgt[..., 2] > 0.5), 1.0, 0.0)
+        offset = tgt[..., :2] - pos
+        empty = (tgt[..., 2] > 0.5) & ~holding & ~sensing & (np.hypot(offset[..., 0], offset[..., 1])
+                                                             < self.config.site_forget_m)
+        self.emptied = np.where(empty[..., None], tgt[..., :2], self.emptied)
+        tgt[..., 2] = np.where(empty | holding, 0.0, tgt[..., 2])
+        use = (tgt[..., 2] > 0.5) & (kind == WAYPOINT)
+        return np.where(use[..., None], offset, goal), np.where(use, SITE, kind)
+
     def _sighted(self, obs, goal, kind, after):
         L = self.layout
         first, least = self.sightings
         pos = obs[..., :2].astype(np.float64)
-        if self.memory is None:
-            self.memory = np.zeros(pos.shape[:2] + (3,))  # x, y, remembered
         mem = self.memory
         sensed = L.sensed_resources(obs)
         holding = obs[..., L.own_holding] > 0.5
@@ -151,6 +178,7 @@ class Variant(Lookahead):
                     goal[b, i], kind[b, i] = offset[i, k], RESOURCE
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        self._reset(obs.shape[:2], episode_start)
         if self.horizon == 1:
             return super().predict(obs, state)
         goal, kind, after = self.goals(obs)
@@ -182,15 +210,15 @@ VARIANTS = [
     *(("deeper steering", f"{h}-step rollout steering", {}, dict(horizon=h)) for h in (2, 3, 6)),
     ("deeper steering", "omniscient, one-step lookahead", {}, dict(omniscient=1)),
     ("deeper steering", "omniscient, 4-step rollout steering", {}, dict(omniscient=4)),
-    *(("site return", f"back to a site with at least {k} others sensed", {}, dict(site_min_richness=k))
-      for k in (1, 2, 5, 8)),
+    *(("site return", f"back to a site with at least {k} other{'s' if k > 1 else ''} sensed", {},
+       dict(site_min_richness=k)) for k in (1, 2, 5, 8)),
     *(("nest-weighted choice", f"nearest by distance + {w} x distance to the nest", {}, dict(nest_weight=w))
       for w in (0.5, 1.0)),
     *(("recruitment", f"reports of strength >= {s} within {d} m", dict(recruitment=True), dict(recruit=(s, d)))
       for s in (0.95, 0.85, 0.7, 0.5) for d in (2.0, 99.0)),
     *(("memory of sightings", f"at least {k} sensed at once, {'before' if first else 'after'} the site",
        {}, dict(sightings=(first, k))) for first in (False, True) for k in (1, 3)),
-    *(("pooled sensing (bound)", f"any teammate's detection within {d} m", {}, dict(pooled_m=d))
+    *(("pooled detections", f"any teammate's detection within {d} m (greedy)", {}, dict(pooled_m=d))
       for d in (1.5, 3.0, 99.0)),
 ]
 
@@ -235,7 +263,8 @@ def run(episodes: int = 30) -> str:
         change = "–" if group == "baseline" else C.pm(diff)
         lines.append(f"| {group} | {label} | {C.pm(v['collected'])} | {change} | "
                      f"{np.mean(v['agent_collisions']):.1f} |")
-    best = max(cells[1:], key=lambda c: np.mean(c[2]["collected"]) if "omniscient" not in c[1] else -np.inf)
+    own = [c for c in cells[1:] if "omniscient" not in c[1] and c[0] != "pooled detections"]  # observation only
+    best = max(own, key=lambda c: np.mean(c[2]["collected"]))
     lines += ["", f"Baseline {base:.1f}; the best variant a robot could run from its observation: {best[1]} "
               f"({np.mean(best[2]['collected']):.1f})."]
     return C.write_md(C.RESULTS / "forager_variants.md", "Variants of the plan-following forager (validation "

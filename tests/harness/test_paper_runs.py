@@ -549,7 +549,7 @@ def test_the_forager_preset_is_its_grid_row_and_nothing_else():
 
     hyper = C.ROOT / "maac_sb3" / "hyperparams"
     row = ABLATIONS["test_world_lookahead_bc"]
-    for env_id in ("ForagingRandom-v0", "ForagingSemiClustered-v0", "ForagingClustered-v0"):
+    for env_id in ("ForagingRandom-v0", "ForagingSemiClustered-v0", "ForagingClustered-v0", "ForagingRandomBlocks-v0"):
         paper = yaml.safe_load((hyper / "maac.yml").read_text())[env_id]
         expected = {**paper, "n_timesteps": row.budget}
         expected["env_kwargs"] = {**paper["env_kwargs"], **{k: ast.literal_eval(v) for k, v in
