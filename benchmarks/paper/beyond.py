@@ -61,6 +61,9 @@ PRESETS = [
     Preset("+ search plan, lookahead forager, site return, cloning term, test-sized training world",
            "test_world_lookahead_site_bc", "test_world_lookahead_bc with site memory that forgets a site found empty "
            "(world options site_memory, site_forget_m 0.3): the forager goes back to its last rich site"),
+    Preset("+ search plan, lookahead forager, rich sites only, cloning term, test-sized training world",
+           "test_world_lookahead_site3_bc", "test_world_lookahead_site_bc keeping only sites where the robot sensed "
+           "at least 3 others (world option site_min_richness 3), so the site flag says whether to go back"),
     Preset("+ search plan and site memory, reference rate", "n48_plan_site", "n48 plus the search plan and site "
            "memory (world options search_plan and site_memory)"),
     Preset("+ site memory", "n48_spu200_site", "the centre plus site memory (world option site_memory)"),

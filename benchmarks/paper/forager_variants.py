@@ -13,7 +13,8 @@ forager to learn from, or a policy that finds what the script misses. This tries
   all, the move that arrives soonest taken (the omniscient forager of forager_bounds.py too, which knows where every
   resource is, so steering is all that differs);
 * **site return's threshold**: the least number of other resources sensed at a pick-up that sends a robot back
-  (3 by default);
+  (3 by default); and the world keeping only such sites (world option ``site_min_richness``), which should change
+  no move;
 * **nest-weighted choice**: among the sensed resources, the one with the least distance from the robot plus ``w``
   times its distance from the nest, instead of the nearest;
 * **following recruitment** (world option ``recruitment``): a robot that would head for its waypoint takes the
@@ -212,6 +213,8 @@ VARIANTS = [
     ("deeper steering", "omniscient, 4-step rollout steering", {}, dict(omniscient=4)),
     *(("site return", f"back to a site with at least {k} other{'s' if k > 1 else ''} sensed", {},
        dict(site_min_richness=k)) for k in (1, 2, 5, 8)),
+    ("site return", "the world keeps only sites with at least 3 others sensed (site_min_richness 3)",
+     dict(site_min_richness=3), {}),
     *(("nest-weighted choice", f"nearest by distance + {w} x distance to the nest", {}, dict(nest_weight=w))
       for w in (0.5, 1.0)),
     *(("recruitment", f"reports of strength >= {s} within {d} m", dict(recruitment=True), dict(recruit=(s, d)))

@@ -23,8 +23,8 @@ P_MAX_STEPS, P_INTERVAL, P_SITE = 19, 20, 21
 P_TEAM, P_TEAM_CELL, P_HALF_SIZE = 22, 23, 24
 P_RECRUIT, P_RECRUIT_MIN, P_RECRUIT_DECAY, P_RECRUIT_AGE = 25, 26, 27, 28
 P_PLAN, P_PLAN_GAP, P_PLAN_HIT, P_R_PLAN = 29, 30, 31, 32
-P_SITE_FORGET = 33
-N_PARAMS = 34
+P_SITE_FORGET, P_SITE_MIN = 33, 34
+N_PARAMS = 35
 TEAM_ENTRIES = 8  # the visited fraction of each of the 8 blocks of 3 x 3 map cells around an agent's own
 
 SENTINEL = np.float32(1.0e4)  # ground position of a resource that is carried or collected
@@ -503,6 +503,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
     dep2 = p[P_DEPOSIT] * p[P_DEPOSIT]
     pick2 = p[P_PICKUP] * p[P_PICKUP]
     forget2 = p[P_SITE_FORGET] * p[P_SITE_FORGET]
+    site_min = int(p[P_SITE_MIN])
     max_steps = int(p[P_MAX_STEPS])
     interval = int(p[P_INTERVAL])
     n_ckpt = collected_at.shape[1]
@@ -663,10 +664,16 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                             m2 = cand[i, q2]
                             if m2 != m and res[w, 0, m2] < _HALF_SENTINEL and d2[i, m2] < sense2:
                                 rich += 1
-                        site[w, i, 0] = res[w, 0, m]
-                        site[w, i, 1] = res[w, 1, m]
-                        site[w, i, 2] = _ONE
-                        site[w, i, 3] = np.float32(min(rich, SITE_RICHNESS_CAP))
+                        if rich >= site_min:
+                            site[w, i, 0] = res[w, 0, m]
+                            site[w, i, 1] = res[w, 1, m]
+                            site[w, i, 2] = _ONE
+                            site[w, i, 3] = np.float32(min(rich, SITE_RICHNESS_CAP))
+                        else:  # site_min_richness: a poorer site is not kept, and the last one is dropped
+                            site[w, i, 0] = _Z
+                            site[w, i, 1] = _Z
+                            site[w, i, 2] = _Z
+                            site[w, i, 3] = _Z
                         held[w, i] = m
                         res_status[w, m] = 1
                         res[w, 0, m] = SENTINEL

@@ -72,6 +72,7 @@ class ForagingConfig:
     site_memory: bool = False  # beyond the paper: each agent observes where it last picked up, and how rich it was
     site_forget_m: float = 0.0  # beyond the paper: > 0: an empty agent this close to its site that senses no resource
     # on the ground forgets it (CPFA's robot giving up on a site it finds empty); 0: kept until the next pick-up
+    site_min_richness: int = 0  # beyond the paper: a pick-up with fewer others sensed keeps no site (drops the last)
     team_map: bool = False  # beyond the paper: each agent observes how much of the ground around it the team visited
     team_map_cell_m: float = 0.5  # the visited map's cell; each of the 8 neighbouring blocks is 3 x 3 cells
     recruitment: bool = False  # beyond the paper: each agent observes the nearest rich site any agent reported
@@ -142,6 +143,10 @@ class ForagingConfig:
         if self.site_forget_m < 0 or (self.site_forget_m and not self.site_memory):
             _fail("site_forget_m", self.site_forget_m, "must be >= 0, and 0 without site_memory (it forgets the site "
                   "that site_memory observes)")
+        if self.site_min_richness < 0 or self.site_min_richness > 20 or (self.site_min_richness
+                                                                           and not self.site_memory):
+            _fail("site_min_richness", self.site_min_richness, "must be in 0..20 (the most a site's richness counts), "
+                  "and 0 without site_memory (it decides which sites site_memory keeps)")
         if self.r_plan and not self.search_plan:
             _fail("r_plan", self.r_plan, "must be 0 without search_plan (it rewards the plan's waypoints reached)")
         if self.r_plan < 0:

@@ -145,6 +145,7 @@ def kernel_params(config: ForagingConfig) -> np.ndarray:
     p[K.P_INTERVAL] = config.metrics_interval
     p[K.P_SITE] = 1.0 if config.site_memory else 0.0
     p[K.P_SITE_FORGET] = config.site_forget_m
+    p[K.P_SITE_MIN] = config.site_min_richness
     p[K.P_TEAM] = 1.0 if config.team_map else 0.0
     p[K.P_TEAM_CELL] = config.team_map_cell_m
     p[K.P_HALF_SIZE] = config.arena_half_size_m

@@ -26,8 +26,9 @@ if TYPE_CHECKING:  # the VecEnv brings SB3 and torch: run_episodes imports it wh
 # on the paper's 256 resources whatever world it trained in.
 ROBOT_FIELDS = ("n_agents", "agent_radius_m", "agent_mass_kg", "accel_m_s2", "action_mode", "max_speed_per_step_m",
                 "sensing_radius_m", "n_observed_resources", "n_observed_blocks", "share_detections", "site_memory",
-                "site_forget_m", "team_map", "team_map_cell_m", "recruitment", "recruit_min_richness",
-                "recruit_decay_per_step", "search_plan", "search_plan_gap_m", "search_plan_hit_m")
+                "site_forget_m", "site_min_richness", "team_map", "team_map_cell_m", "recruitment",
+                "recruit_min_richness", "recruit_decay_per_step", "search_plan", "search_plan_gap_m",
+                "search_plan_hit_m")
 
 
 def test_world_kwargs(train_kwargs: dict | None) -> dict:

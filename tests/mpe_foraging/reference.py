@@ -244,7 +244,8 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
                 d_other = np.linalg.norm(res - pos[i], axis=1)
                 on_ground = (res[:, 0] < SENTINEL / 2) & (np.arange(M) != m)
                 rich = min(int(np.sum(on_ground & (d_other < cfg.sensing_radius_m))), 20)
-                s.site[b, i] = [res[m, 0], res[m, 1], 1.0, rich]
+                # site_min_richness: a poorer site is not kept, and the last one is dropped
+                s.site[b, i] = [res[m, 0], res[m, 1], 1.0, rich] if rich >= cfg.site_min_richness else 0.0
                 s.held[b, i] = m
                 s.res_status[b, m] = 1
                 res[m] = SENTINEL

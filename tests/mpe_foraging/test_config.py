@@ -43,6 +43,7 @@ BAD = {
     "share_detections": "yes",
     "site_memory": 1,
     "site_forget_m": 0.3,  # without site_memory
+    "site_min_richness": 3,  # without site_memory
     "team_map": 1,
     "team_map_cell_m": 0.0,
     "recruitment": "on",
@@ -101,6 +102,9 @@ def test_defaults_follow_the_paper():
         make_config(search_plan=True, r_plan=-0.5)
     with pytest.raises(ConfigError, match="site_forget_m=-0.3.*>= 0"):
         make_config(site_memory=True, site_forget_m=-0.3)
+    for bad in (-1, 21):
+        with pytest.raises(ConfigError, match=f"site_min_richness={bad}.*0..20"):
+            make_config(site_memory=True, site_min_richness=bad)
 
 
 def test_frozen_and_replace():

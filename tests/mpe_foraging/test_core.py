@@ -152,6 +152,22 @@ def test_site_forget_m_forgets_a_site_found_empty_and_keeps_the_others():
     assert make_config().site_forget_m == 0.0  # off by default: a site is kept until the next pick-up
 
 
+def test_site_min_richness_keeps_only_rich_sites_and_drops_the_last_at_a_poor_one():
+    # site_min_richness 2, sensing 0.85 m: agent 0 picks up at (2.05, 0) with two others within sensing (2.5, 0.3)
+    # and (2.0, -0.6): its site is kept, richness 2; agent 1 picks up at (-2.95, -3) with one other within sensing
+    # (-3.5, -3): it keeps no site, and the rich one it knew is dropped
+    w = scene([[2.0, 0.0], [-3.0, -3.0]], resources=[[2.05, 0.0], [2.5, 0.3], [2.0, -0.6], [-2.95, -3.0],
+                                                      [-3.5, -3.0]],
+              contact_force=0.0, site_memory=True, site_min_richness=2)
+    w.state.site[0, 1] = [1.0, 1.0, 1.0, 5.0]
+    res = run(w, NOOP)
+    assert res.pickups[0] == 2
+    np.testing.assert_allclose(w.state.site[0, 0], [2.05, 0.0, 1.0, 2.0], atol=1e-6)
+    np.testing.assert_array_equal(w.state.site[0, 1], 0.0)
+    assert np.all(w.obs[0, 1, w.layout.site] == 0)
+    assert make_config().site_min_richness == 0  # off by default: every pick-up's site is kept
+
+
 def test_team_map_observes_the_visited_fraction_around_each_agent():
     # 0.5 m cells on the default 10 m arena (20 x 20); agent 0 at (0.25, 0.25) is in cell (10, 10), agent 1 at
     # (1.75, 0.25) in cell (13, 10): the middle of the block east of agent 0's (columns 12-14, rows 9-11)
@@ -239,7 +255,7 @@ def test_a_drawn_resource_count_lays_out_that_many_and_leaves_the_other_slots_em
     assert make_config().n_resources_min == 0
     np.testing.assert_array_equal(resource_counts(make_config(n_resources=96), seeds), 96)
     # the kernels and the numpy reference agree on such a world (sensing skips the empty slots)
-    picks, _, _ = _compare(make_config(layout="semi_clustered", n_resources=64, n_resources_min=8,
+    picks, *_ = _compare(make_config(layout="semi_clustered", n_resources=64, n_resources_min=8,
                                        arena_half_size_m=2.4, nest_radius_m=0.3, max_steps=60, metrics_interval=20),
                            worlds=8, steps=80)
     assert picks > 0
@@ -493,7 +509,7 @@ def _compare(cfg, worlds=16, steps=120, seed=0):
         w = ForagingWorld(cfg, worlds, parallel=parallel)
         w.reset(np.arange(worlds) + 100)
         np.testing.assert_allclose(_canonical(cfg, w.obs), _canonical(cfg, reference_observe(cfg, w.state)), atol=2e-5)
-        picks = deps = forgets = 0
+        picks = deps = forgets = poor = 0
         for t in range(steps):
             if cfg.action_mode == "velocity":
                 act = rng.uniform(-0.25, 0.25, (worlds, cfg.n_agents, 2)).astype(np.float32)
@@ -521,13 +537,14 @@ def _compare(cfg, worlds=16, steps=120, seed=0):
             picks += res.pickups.sum()
             deps += res.deposits.sum()
             forgets += int(((before.site[..., 2] > 0.5) & (s_ref.site[..., 2] < 0.5)).sum())
+            poor += int(((before.held < 0) & (s_ref.held >= 0) & (s_ref.site[..., 2] < 0.5)).sum())  # no site kept
             # lockstep: continue both from the reference state, so stiff contacts cannot amplify rounding
             w.state = s_ref
-    return picks, deps, forgets
+    return picks, deps, forgets, poor
 
 
 def test_kernel_matches_reference_semi_clustered():
-    picks, _, _ = _compare(make_config(layout="semi_clustered", max_steps=60, metrics_interval=20))
+    picks, *_ = _compare(make_config(layout="semi_clustered", max_steps=60, metrics_interval=20))
     assert picks > 0
 
 
@@ -539,15 +556,23 @@ def test_kernel_matches_reference_dense_with_blocks_and_sharing():
                       recruitment=True, recruit_min_richness=1, recruit_decay_per_step=0.1, search_plan=True,
                       search_plan_gap_m=0.3, search_plan_hit_m=0.15, r_plan=0.5, max_steps=40,
                       metrics_interval=10)
-    picks, deps, forgets = _compare(cfg, worlds=8, steps=80)
+    picks, deps, forgets, _ = _compare(cfg, worlds=8, steps=80)
     assert picks > 10 and deps > 0 and forgets > 0  # site_forget_m 1 m: random walkers forget a few sites
+
+
+def test_kernel_matches_reference_with_site_min_richness():
+    # a crowded semi-clustered world: pick-ups among singles sense fewer than 3 others, in piles more
+    cfg = make_config(layout="semi_clustered", n_resources=64, arena_half_size_m=2.4, nest_radius_m=0.3,
+                      site_memory=True, site_forget_m=0.5, site_min_richness=3, max_steps=40, metrics_interval=10)
+    picks, _, _, poor = _compare(cfg, worlds=8, steps=80)
+    assert picks > poor > 0  # some sites kept, some pick-ups too poor to keep one
 
 
 def test_kernel_matches_reference_velocity_and_holding_reward():
     # with mid-episode starts: robots scattered, resources taken, the episode's end counting them
     cfg = make_config(layout="random", action_mode="velocity", hold_reward="holding", arena_half_size_m=2.0,
                       nest_radius_m=0.3, n_resources=40, mid_episode_starts=0.5, mid_episode_max_taken=0.9)
-    picks, deps, _ = _compare(cfg, worlds=8, steps=80)
+    picks, *_ = _compare(cfg, worlds=8, steps=80)
     assert picks > 0
 
 
