@@ -147,6 +147,18 @@ def store_dict(argv: list[str], flag: str) -> dict:
     return out
 
 
+def shipped_conf(name: str):
+    """The hyperparameter file we ship for ``--conf-file NAME``, where NAME is a file of maac_sb3/hyperparams with or
+    without its ``.yml`` (``maac_forager``, ``maac_forager.yml``); None if there is none."""
+    if os.sep in name or "/" in name:
+        return None
+    folder = resources.files("maac_sb3") / "hyperparams"
+    for candidate in (name, f"{name}.yml"):
+        if candidate.endswith(".yml") and (folder / candidate).is_file():
+            return folder / candidate
+    return None
+
+
 def prepare_argv(argv: list[str]) -> tuple[list[str], str | None, str | None]:
     """The zoo's argv plus what only we understand: (argv, extra sampler, resume dir)."""
     argv = _resume_identity(argv)
@@ -163,9 +175,11 @@ def prepare_argv(argv: list[str]) -> tuple[list[str], str | None, str | None]:
     parsed = {flag: store_dict(argv, flag) for flag in STORE_DICT_FLAGS}
     for flag in ("--env-kwargs", "--eval-env-kwargs"):  # a bad world fails here, before the zoo's dump
         config_for(env, **harness_env_kwargs(algo, parsed[flag]))
-    if _value(argv, "--conf-file", "-conf") is None:
-        conf = resources.files("maac_sb3") / "hyperparams" / spec.hyperparams
-        argv = [*argv, "--conf-file", str(conf)]
+    conf = _value(argv, "--conf-file", "-conf")
+    if conf is None:
+        argv = [*argv, "--conf-file", str(resources.files("maac_sb3") / "hyperparams" / spec.hyperparams)]
+    elif not os.path.exists(conf) and shipped_conf(conf) is not None:  # a preset we ship, by its name
+        argv = [*_drop(_drop(argv, "--conf-file"), "-conf"), "--conf-file", str(shipped_conf(conf))]
     sampler = _value(argv, "--sampler")
     extra = None
     if sampler is not None and sampler not in ZOO_SAMPLERS:

@@ -2,7 +2,7 @@
 # in the test world's resource count and episode length, with the search plan. Train it as the grid row was trained,
 # with validation every 100k (best_model.zip is what docs/results.md reports):
 #   python -m maac_sb3.train --algo maac --env ForagingSemiClustered-v0 \
-#       --conf-file maac_sb3/hyperparams/maac_forager.yml --save-freq 100000 --eval-freq 100000 --eval-episodes 10
+#       --conf-file maac_forager --save-freq 100000 --eval-freq 100000 --eval-episodes 10
 # python -m maac_sb3.evaluate reads the world option search_plan from the model.
 #
 # It is the grid row test_world_lookahead_bc of benchmarks/paper/ablations.py (docs/results.md §6): the paper preset

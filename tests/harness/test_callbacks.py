@@ -1,6 +1,7 @@
 """ForagingMetricsCallback logs the same foraging/* tags for every algorithm."""
 
 import glob
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -265,3 +266,18 @@ def test_resume_reads_the_run_from_its_folder_name(tmp_path):
     assert argv[argv.index("--algo") + 1] == "maac" and argv[argv.index("--env") + 1] == "ForagingClustered-v0"
     with pytest.raises(HarnessError, match="not a run folder"):
         prepare_argv(["--resume", str(tmp_path)])
+
+
+def test_conf_file_names_a_shipped_preset_or_a_path(tmp_path, monkeypatch):
+    from maac_sb3.train import prepare_argv
+
+    monkeypatch.chdir(tmp_path)  # a user's own folder, with no maac_sb3/ in it
+    for name in ("maac_forager", "maac_forager.yml"):
+        argv, _, _ = prepare_argv(["--algo", "maac", "--conf-file", name])
+        conf = Path(argv[argv.index("--conf-file") + 1])
+        assert conf.name == "maac_forager.yml" and conf.is_file() and argv.count("--conf-file") == 1
+    (tmp_path / "maac_forager.yml").write_text("ForagingSemiClustered-v0: {}\n")  # a file of the user's wins
+    argv, _, _ = prepare_argv(["--algo", "maac", "-conf", "maac_forager.yml"])
+    assert argv[argv.index("-conf") + 1] == "maac_forager.yml"
+    argv, _, _ = prepare_argv(["--algo", "maac", "--conf-file", "no_such.yml"])  # left to the zoo's error
+    assert argv[argv.index("--conf-file") + 1] == "no_such.yml"

@@ -14,7 +14,7 @@ MODELS = ROOT / "benchmarks" / "paper" / "models"
 # appended to each kind of line: a few hundred transitions, small batches, short episodes
 TINY_TRAIN = {
     "maac": ["-n", "600", "-params", "batch_size:64", "learning_starts:64", "buffer_size:5000", "n_envs:4",
-             "--save-freq", "300"],
+             "demo_transitions:600", "--save-freq", "300"],  # demo_transitions: a preset with a demonstrator
     "ppo": ["-n", "1200", "-params", "n_envs:1", "n_steps:100", "batch_size:100", "n_epochs:1"],
     "ddsa": ["-n", "600"],
     "cpfa": ["-n", "1200", "-params", "population_size:4", "n_eval_episodes:2"],
