@@ -152,11 +152,8 @@ def shipped_conf(name: str):
     without its ``.yml`` (``maac_forager``, ``maac_forager.yml``); None if there is none."""
     if os.sep in name or "/" in name:
         return None
-    folder = resources.files("maac_sb3") / "hyperparams"
-    for candidate in (name, f"{name}.yml"):
-        if candidate.endswith(".yml") and (folder / candidate).is_file():
-            return folder / candidate
-    return None
+    path = resources.files("maac_sb3") / "hyperparams" / (name if name.endswith(".yml") else f"{name}.yml")
+    return path if path.is_file() else None
 
 
 def prepare_argv(argv: list[str]) -> tuple[list[str], str | None, str | None]:
@@ -178,8 +175,8 @@ def prepare_argv(argv: list[str]) -> tuple[list[str], str | None, str | None]:
     conf = _value(argv, "--conf-file", "-conf")
     if conf is None:
         argv = [*argv, "--conf-file", str(resources.files("maac_sb3") / "hyperparams" / spec.hyperparams)]
-    elif not os.path.exists(conf) and shipped_conf(conf) is not None:  # a preset we ship, by its name
-        argv = [*_drop(_drop(argv, "--conf-file"), "-conf"), "--conf-file", str(shipped_conf(conf))]
+    elif not os.path.exists(conf) and (shipped := shipped_conf(conf)) is not None:  # a preset we ship, by name
+        argv = [*_drop(_drop(argv, "--conf-file"), "-conf"), "--conf-file", str(shipped)]
     sampler = _value(argv, "--sampler")
     extra = None
     if sampler is not None and sampler not in ZOO_SAMPLERS:

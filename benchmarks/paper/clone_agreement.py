@@ -18,51 +18,53 @@ import numpy as np
 
 from benchmarks.paper import ablations as A
 from benchmarks.paper import common as C
-from maac_sb3.scripted.reactive import HOME, RESOURCE, SITE, WAYPOINT, Lookahead
+from maac_sb3.scripted.reactive import HOME, RESOURCE, SITE, WAYPOINT, Lookahead, lookahead_moves
 
 ROWS = ("test_world_lookahead_bc", "test_world_lookahead_site_bc", "test_world_lookahead_site3_bc")
 ENV_ID = C.LAYOUT_IDS["semi-clustered"]
 GOALS = {HOME: "home", RESOURCE: "sensed resource", WAYPOINT: "waypoint", SITE: "site"}
 
 
+class Compare:
+    """Acts as the snapshot does (argmax) and counts, per goal of the forager on the same observation, the robot-steps
+    and those on which the snapshot's move is the forager's; for :func:`run_episodes`."""
+
+    def __init__(self, snap, config):
+        self.snap, self.forager = snap, Lookahead(config=config)
+        self.site = self.forager.layout.site if config.site_memory else None
+        self.steps, self.same = {}, {}
+
+    def _count(self, key, mask, agree):
+        self.steps[key] = self.steps.get(key, 0) + int(mask.sum())
+        self.same[key] = self.same.get(key, 0) + int(agree[mask].sum())
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        goal, kind, after = self.forager.goals(obs)
+        theirs = lookahead_moves(self.forager.config, goal, kind, after, obs[..., self.forager.layout.own_vel])
+        ours, _ = self.snap.predict(obs, deterministic=True)
+        agree = np.asarray(ours).reshape(theirs.shape) == theirs
+        for k, name in GOALS.items():
+            self._count(name, kind == k, agree)
+        if self.site is not None:
+            poor = obs[..., self.site][..., 2] > 0.5
+            self._count("waypoint, a poor site in view", (kind == WAYPOINT) & poor, agree)
+            self._count("waypoint, no site in view", (kind == WAYPOINT) & ~poor, agree)
+        return ours, state
+
+
 def agreement(path, episodes: int) -> dict:
-    from maac_sb3.common.evaluation import seed_worlds
+    from maac_sb3.common.evaluation import run_episodes
     from maac_sb3.common.seeds import validation_seeds
-    from maac_sb3.common.vec_env import ForagingVecEnv
     from maac_sb3.maac.snapshot import load_policy_snapshot
     from mpe_foraging.lookup import config_for
 
     snap = load_policy_snapshot(str(path))
     config = config_for(ENV_ID, **{**snap.meta.get("test_world", {}), "max_steps": C.MAX_STEPS})
-    env = ForagingVecEnv(episodes, ENV_ID, config=config)
-    seed_worlds(env, validation_seeds(episodes))
-    obs = env.reset()
-    forager = Lookahead(config=config)
-    site = forager.layout.site if config.site_memory else None
-    steps, same = {}, {}
-
-    def count(key, mask, agree):
-        steps[key] = steps.get(key, 0) + int(mask.sum())
-        same[key] = same.get(key, 0) + int(agree[mask].sum())
-
-    for t in range(C.MAX_STEPS):
-        _, kind, _ = forager.goals(obs)
-        theirs, _ = forager.predict(obs)
-        ours, _ = snap.predict(obs, deterministic=True)
-        ours = np.asarray(ours).reshape(theirs.shape)
-        agree = ours == theirs
-        for k, name in GOALS.items():
-            count(name, kind == k, agree)
-        if site is not None:
-            poor = obs[..., site][..., 2] > 0.5
-            count("waypoint, a poor site in view", (kind == WAYPOINT) & poor, agree)
-            count("waypoint, no site in view", (kind == WAYPOINT) & ~poor, agree)
-        if t == C.MAX_STEPS - 1:
-            break
-        obs, *_ = env.step(ours)
-    total = sum(steps[n] for n in GOALS.values())
-    return {"collected": float(env.world.state.counter("collected").mean()), "total": total,
-            "goals": {k: (steps[k] / total, same[k] / max(steps[k], 1)) for k in steps if steps[k]}}
+    compare = Compare(snap, config)
+    res = run_episodes(compare, validation_seeds(episodes), config=config)
+    total = sum(compare.steps[n] for n in GOALS.values())
+    return {"collected": float(np.mean(res.collected_at[:, -1])),
+            "goals": {k: (n / total, compare.same[k] / n) for k, n in compare.steps.items() if n}}
 
 
 def run(episodes: int = 5) -> str:

@@ -45,10 +45,11 @@ SELECT_WORLDS = 30  # validation worlds for that choice (the differences are a f
 class Omniscient:
     """Greedy nearest-resource steering from the world's state (a diagnostic, not a policy: it reads ``venv``'s
     state, which no observation carries); ``lookahead`` steers as :class:`Lookahead` does, towards the nest after a
-    resource and towards the nearest resource on the ground after the nest."""
+    resource and towards the nearest resource on the ground after the nest; ``steer`` replaces that steering (a
+    function with ``lookahead_moves``' arguments)."""
 
-    def __init__(self, venv, lookahead: bool):
-        self.venv, self.lookahead = venv, lookahead
+    def __init__(self, venv, lookahead: bool, steer=lookahead_moves):
+        self.venv, self.lookahead, self.steer = venv, lookahead, steer
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         st = self.venv.world.state
@@ -74,7 +75,7 @@ class Omniscient:
                 goal[b, i] = offset[k]
         if self.lookahead:
             vel = st.vel.astype(np.float64)
-            return lookahead_moves(self.venv.config, goal, kind, after, vel), state
+            return self.steer(self.venv.config, goal, kind, after, vel), state
         return axis_moves(goal), state
 
 

@@ -35,6 +35,8 @@ Writes benchmarks/results/paper/forager_variants.{md,csv}.
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 
 from benchmarks.paper import common as C
@@ -186,25 +188,6 @@ class Variant(Lookahead):
         return rollout_moves(self.config, goal, kind, after, obs[..., self.layout.own_vel], self.horizon), state
 
 
-class DeepOmniscient(Omniscient):
-    """forager_bounds' omniscient forager with :func:`rollout_moves` for its steering."""
-
-    def __init__(self, venv, horizon: int):
-        super().__init__(venv, lookahead=True)
-        self.horizon = horizon
-
-    def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        import benchmarks.paper.forager_bounds as fb
-
-        one_step = fb.lookahead_moves
-        fb.lookahead_moves = lambda config, goal, kind, after, vel: rollout_moves(config, goal, kind, after, vel,
-                                                                                   self.horizon)
-        try:
-            return super().predict(obs, state)
-        finally:
-            fb.lookahead_moves = one_step
-
-
 # (group, label, world options beyond WORLD, the forager's options; "omniscient": the forager_bounds one)
 VARIANTS = [
     ("baseline", "lookahead + plan + site return (forager_bounds' best)", {}, {}),
@@ -235,10 +218,9 @@ def measure(world: dict, options: dict, seeds) -> dict:
     venv = ForagingVecEnv(len(seeds), config=config)
     options = dict(options)
     horizon = options.pop("omniscient", None)
-    if horizon == 1:
-        model = Omniscient(venv, lookahead=True)
-    elif horizon:
-        model = DeepOmniscient(venv, horizon)
+    if horizon:
+        model = Omniscient(venv, lookahead=True, steer=lookahead_moves if horizon == 1 else
+                           partial(rollout_moves, horizon=horizon))
     else:
         model = Variant(config, venv=venv, **options)
     res = run_episodes(model, seeds, env=venv, config=config)

@@ -15,6 +15,8 @@ from llvmlite import ir
 from numba import njit, prange, types
 from numba.extending import intrinsic
 
+from .config import SITE_RICHNESS_CAP
+
 # indices into the float32 parameter vector built by core.kernel_params()
 P_DT, P_DAMP, P_INV_MASS, P_ACCEL, P_VMAX, P_CF, P_MARGIN = 0, 1, 2, 3, 4, 5, 6
 P_R_AGENT, P_R_BLOCK, P_WALL, P_DEPOSIT, P_PICKUP, P_SENSE = 7, 8, 9, 10, 11, 12
@@ -38,7 +40,6 @@ _TINY = np.float32(1e-12)
 _SKIN = np.float32(1e-5)  # contacts end this far outside the block surface, clear of rounding
 _CUTOFF = np.float32(20.0)  # softplus tail beyond 20 margins is < 2e-9 of the force scale: skipped
 CHUNK = 16  # worlds per parallel task
-SITE_RICHNESS_CAP = 20  # site memory counts the other sensed resources up to this (inside the observation bound)
 RECRUIT_FLOOR = 0.05  # a report of a rich site is gone once its strength exp(-decay x age) is below this
 TILE = 32  # resources per tile of the candidate compaction
 PLAN_MOVES_PER_STEP = 100_000  # a guard: no step consumes more search-plan moves than this (none comes close)
@@ -670,10 +671,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                             site[w, i, 2] = _ONE
                             site[w, i, 3] = np.float32(min(rich, SITE_RICHNESS_CAP))
                         else:  # site_min_richness: a poorer site is not kept, and the last one is dropped
-                            site[w, i, 0] = _Z
-                            site[w, i, 1] = _Z
-                            site[w, i, 2] = _Z
-                            site[w, i, 3] = _Z
+                            site[w, i, :] = _Z
                         held[w, i] = m
                         res_status[w, m] = 1
                         res[w, 0, m] = SENTINEL
@@ -688,10 +686,7 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
                         fx = pos[w, i, 0] - site[w, i, 0]
                         fy = pos[w, i, 1] - site[w, i, 1]
                         if fx * fx + fy * fy < forget2:
-                            site[w, i, 0] = _Z
-                            site[w, i, 1] = _Z
-                            site[w, i, 2] = _Z
-                            site[w, i, 3] = _Z
+                            site[w, i, :] = _Z
             # ---- contacts on the new positions: overlap counts and collision events ----
             n_aa = 0
             n_ab = 0

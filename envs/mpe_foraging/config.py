@@ -26,6 +26,9 @@ def _fail(name: str, value, allowed: str) -> None:
     raise ConfigError(f"ForagingConfig.{name}={value!r} is not allowed: {allowed}")
 
 
+SITE_RICHNESS_CAP = 20  # site memory counts the other sensed resources up to this (inside the observation bound)
+
+
 @dataclass(frozen=True)
 class ForagingConfig:
     """Every parameter of the foraging world. Construct with keywords; invalid values raise ConfigError."""
@@ -135,18 +138,18 @@ class ForagingConfig:
         if self.team_map and 2 * self.arena_half_size_m / self.team_map_cell_m > 256:
             _fail("team_map_cell_m", self.team_map_cell_m, f"must be >= {2 * self.arena_half_size_m / 256:.4g} m: the "
                   "team map has at most 256 x 256 cells per world")
-        if self.recruit_min_richness > 20:  # the site's richness counts up to 20 (_kernels.SITE_RICHNESS_CAP)
-            _fail("recruit_min_richness", self.recruit_min_richness, "must be <= 20, the most a site's richness counts")
+        if self.recruit_min_richness > SITE_RICHNESS_CAP:
+            _fail("recruit_min_richness", self.recruit_min_richness, f"must be <= {SITE_RICHNESS_CAP}, the most a "
+                  "site's richness counts")
         if self.search_plan_gap_m <= self.search_plan_hit_m:
             _fail("search_plan_gap_m", self.search_plan_gap_m, f"must exceed search_plan_hit_m="
                   f"{self.search_plan_hit_m:g}: a next waypoint inside the hit radius would be passed at once")
         if self.site_forget_m < 0 or (self.site_forget_m and not self.site_memory):
             _fail("site_forget_m", self.site_forget_m, "must be >= 0, and 0 without site_memory (it forgets the site "
                   "that site_memory observes)")
-        if self.site_min_richness < 0 or self.site_min_richness > 20 or (self.site_min_richness
-                                                                           and not self.site_memory):
-            _fail("site_min_richness", self.site_min_richness, "must be in 0..20 (the most a site's richness counts), "
-                  "and 0 without site_memory (it decides which sites site_memory keeps)")
+        if not 0 <= self.site_min_richness <= SITE_RICHNESS_CAP or (self.site_min_richness and not self.site_memory):
+            _fail("site_min_richness", self.site_min_richness, f"must be in 0..{SITE_RICHNESS_CAP} (the most a site's "
+                  "richness counts), and 0 without site_memory (it decides which sites site_memory keeps)")
         if self.r_plan and not self.search_plan:
             _fail("r_plan", self.r_plan, "must be 0 without search_plan (it rewards the plan's waypoints reached)")
         if self.r_plan < 0:

@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .config import ForagingConfig, make_config
-from ._kernels import SITE_RICHNESS_CAP
+from .config import SITE_RICHNESS_CAP
 from .core import N_ACTIONS, ForagingWorld, world_info
 from .rendering import render_view
 

@@ -546,9 +546,10 @@ def test_the_forager_preset_is_its_grid_row_and_nothing_else():
     import yaml
 
     from benchmarks.paper.ablations import ABLATIONS
+    from benchmarks.paper.headline import FORAGER_GROUP
 
     hyper = C.ROOT / "maac_sb3" / "hyperparams"
-    row = ABLATIONS["test_world_lookahead_bc"]
+    row = ABLATIONS[FORAGER_GROUP]  # the row the headline reports as maac_forager
     for env_id in ("ForagingRandom-v0", "ForagingSemiClustered-v0", "ForagingClustered-v0", "ForagingRandomBlocks-v0"):
         paper = yaml.safe_load((hyper / "maac.yml").read_text())[env_id]
         expected = {**paper, "n_timesteps": row.budget}

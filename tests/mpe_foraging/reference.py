@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from maac_sb3.scripted.ddsa import LEG_DIRECTIONS, leg_length
+from mpe_foraging.config import SITE_RICHNESS_CAP
 from mpe_foraging.config import ForagingConfig
 from mpe_foraging.core import WorldState
 
@@ -243,7 +244,7 @@ def reference_step(cfg: ForagingConfig, state: WorldState, actions):
                 # the site: where it lay, and the other ground resources this agent senses from its new position
                 d_other = np.linalg.norm(res - pos[i], axis=1)
                 on_ground = (res[:, 0] < SENTINEL / 2) & (np.arange(M) != m)
-                rich = min(int(np.sum(on_ground & (d_other < cfg.sensing_radius_m))), 20)
+                rich = min(int(np.sum(on_ground & (d_other < cfg.sensing_radius_m))), SITE_RICHNESS_CAP)
                 # site_min_richness: a poorer site is not kept, and the last one is dropped
                 s.site[b, i] = [res[m, 0], res[m, 1], 1.0, rich] if rich >= cfg.site_min_richness else 0.0
                 s.held[b, i] = m
