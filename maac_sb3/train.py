@@ -77,12 +77,13 @@ def _resume_identity(argv: list[str]) -> list[str]:
 
 # what a resumed segment keeps from the run's first command unless it is given again
 KEPT_ON_RESUME = {"--save-freq": "save_freq", "--eval-freq": "eval_freq", "--eval-episodes": "eval_episodes",
-                  "-tb": "tensorboard_log", "--log-interval": "log_interval"}
+                  "--eval-env-kwargs": "eval_env_kwargs", "-tb": "tensorboard_log", "--log-interval": "log_interval"}
 
 
 def _kept_frequencies(run_dir: str, env: str, argv: list[str]) -> list[str]:
-    """The run's checkpoint and validation frequencies (and TensorBoard folder, log interval) from the arguments
-    it started with (``<run>/<env>/args.yml``, the zoo's record), for the flags the resume does not give."""
+    """The run's checkpoint and validation frequencies (and validation world, TensorBoard folder, log interval)
+    from the arguments it started with (``<run>/<env>/args.yml``, the zoo's record), for the flags the resume does
+    not give."""
     import yaml
 
     path = os.path.join(run_dir, env, "args.yml")
@@ -107,8 +108,9 @@ def _kept_frequencies(run_dir: str, env: str, argv: list[str]) -> list[str]:
             out += ["-n", str(budget)]
     for flag, key in KEPT_ON_RESUME.items():
         value = saved.get(key)
-        if flag not in given and value not in (None, ""):
-            out += [flag, str(value)]
+        if flag not in given and value not in (None, "", {}):
+            # a key:value flag again as key:value words (the zoo evaluates each value: repr gives it back)
+            out += [flag, *([f"{k}:{v!r}" for k, v in value.items()] if isinstance(value, dict) else [str(value)])]
     return out
 
 

@@ -69,6 +69,12 @@ class ForagingExperimentManager(ExperimentManager):
             self.params_path = os.path.join(self.save_path, self.env_name)
 
     # --- hyperparameters ---------------------------------------------------------------------------
+    def test_world(self, train_kwargs: dict) -> dict:
+        """Where evaluation and validation run: the test world of a run that trains with ``train_kwargs``, with
+        ``--eval-env-kwargs`` as changes to it (the zoo's flag replaces the world; here the robots stay as they
+        trained, so a shorter validation episode is ``--eval-env-kwargs max_steps:100`` for any preset)."""
+        return {**test_world_kwargs(train_kwargs), **(self._eval_env_kwargs_args or {})}
+
     def read_hyperparameters(self):
         if self.resume_dir is not None:  # the run's own hyperparameters, as it saved them
             import yaml
@@ -77,7 +83,7 @@ class ForagingExperimentManager(ExperimentManager):
                 saved = dict(yaml.load(f, Loader=yaml.UnsafeLoader))
             self.env_kwargs = recorded_world(self.save_path, self.env_id, self.algo,
                                              dict(saved.get("env_kwargs") or {}), self.trained_agent)
-            self.eval_env_kwargs = test_world_kwargs(self.env_kwargs)
+            self.eval_env_kwargs = self.test_world(self.env_kwargs)
             print(f"Resuming with the run's hyperparameters: {saved}")
             return {**saved, "env_kwargs": self.env_kwargs}, saved
         cli_env_kwargs = dict(self.env_kwargs)
@@ -85,8 +91,7 @@ class ForagingExperimentManager(ExperimentManager):
         hyperparams, saved = super().read_hyperparameters()
         merged = {**(hyperparams.get("env_kwargs") or {}), **cli_env_kwargs}
         hyperparams["env_kwargs"] = saved["env_kwargs"] = merged
-        if self._eval_env_kwargs_args is None:  # evaluation and validation run in the test world
-            self.eval_env_kwargs = test_world_kwargs(merged)
+        self.eval_env_kwargs = self.test_world(merged)
         unknown = sorted(set(hyperparams) - ZOO_KEYS - constructor_arguments(self.algo))
         if unknown:
             valid = sorted(constructor_arguments(self.algo) | ZOO_KEYS)

@@ -179,6 +179,20 @@ def test_the_test_world_drops_what_only_shapes_training():
     assert test_world_kwargs(train) == dict(share_detections=True)
 
 
+def test_eval_env_kwargs_change_the_test_world_and_keep_the_robots():
+    """--eval-env-kwargs changes the test world a run validates in; the robots stay as they trained (the zoo's
+    flag would replace the world, and a run that observes its search plan could not act in the default one)."""
+    from types import SimpleNamespace
+
+    from maac_sb3.harness.experiment import ForagingExperimentManager
+
+    train = dict(n_resources=256, max_steps=1000, search_plan=True, r_dis=-0.5)
+    world = ForagingExperimentManager.test_world
+    assert world(SimpleNamespace(_eval_env_kwargs_args=None), train) == dict(search_plan=True)
+    assert world(SimpleNamespace(_eval_env_kwargs_args=dict(max_steps=100)), train) == dict(search_plan=True,
+                                                                                            max_steps=100)
+
+
 def test_checkpoints_and_validations_keep_their_marks_after_a_resume_from_anywhere():
     """A run stopped between two checkpoints resumes from that step; its next checkpoints and validations must
     still land on the run's marks (multiples of save_freq x n_envs), not save_freq calls after the resume."""
@@ -214,6 +228,11 @@ def test_a_resume_keeps_the_runs_budget_and_frequencies(tmp_path):
     assert kept == ["-n", "2000", "--save-freq", "400", "--eval-freq", "-1", "--eval-episodes", "5",
                     "--log-interval", "-1"]
     assert _kept_frequencies(str(tmp_path), env, ["-n", "9000", "--save-freq", "7"])[:2] == ["--eval-freq", "-1"]
+    # the world it validated in, when the run's command changed it
+    (tmp_path / env / "args.yml").write_text(yaml.dump({"eval_freq": 300, "eval_env_kwargs": {"max_steps": 100,
+                                                                                              "layout": "random"}}))
+    assert _kept_frequencies(str(tmp_path), env, ["-n", "9000"]) == ["--eval-freq", "300", "--eval-env-kwargs",
+                                                                     "layout:'random'", "max_steps:100"]
 
 
 def test_a_resumed_monitor_drops_a_row_a_kill_cut_short(tmp_path):
