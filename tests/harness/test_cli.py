@@ -32,6 +32,19 @@ def run(module: str, *args: str, timeout: float = 300, check: bool = True) -> su
     return proc
 
 
+def run_all(calls: list[tuple[str, list[str]]], timeout: float = 180) -> list[subprocess.CompletedProcess]:
+    """Several ``run(module, *args, check=False)`` at once, each in its own process: the error cases below spend
+    their time starting Python and importing torch, one core each, so two cores take them two at a time."""
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    procs = [subprocess.Popen([sys.executable, "-m", module, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True, env=env) for module, args in calls]
+    done = []
+    for (module, args), proc in zip(calls, procs):
+        out, err = proc.communicate(timeout=timeout)
+        done.append(subprocess.CompletedProcess([module, *args], proc.returncode, out, err))
+    return done
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", ["maac", "ppo", "ddsa", "cpfa"])
 def test_cli_every_algo_trains_saves_evaluates_and_continues(tmp_path, algo):
@@ -94,32 +107,26 @@ def test_cli_compare_mode_uses_the_same_seeds(tmp_path):
     assert data["episodes"]["ddsa"]["ceiling_at"] == data["episodes"]["cpfa"]["ceiling_at"]
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--algo", "sac"], "--algo sac is not one of ours; valid: maac, cpfa, ddsa, ppo"),
-    (["--algo", "ddsa", "--env", "CartPole-v1"], "--env CartPole-v1 is not one of our worlds; valid ids: "
-                                                 "ForagingRandom-v0"),
-    (["--algo", "maac", "-params", "batchsize:64"], "hyperparameter 'batchsize' (from"),
-    (["--algo", "ddsa", "--env-kwargs", "n_agent:3"], "unknown ForagingConfig field"),
-    (["--algo", "maac", "--sampler", "genetic"], "--sampler genetic is not allowed; valid: random, tpe, auto, "
-                                                 "nsgaii"),
-])
-def test_cli_bad_input_names_what_is_allowed(tmp_path, args, message):
-    proc = run("maac_sb3.train", *args, "-n", "10", "-f", str(tmp_path), check=False, timeout=120)
-    assert proc.returncode != 0
-    assert message in proc.stderr + proc.stdout, proc.stderr[-2000:]
-
-
-def test_cli_bad_yaml_key_lists_valid_keys(tmp_path):
+def test_cli_bad_input_names_what_is_allowed(tmp_path):
     conf = tmp_path / "maac.yml"
     conf.write_text("default:\n  n_timesteps: 100\n  policy: MlpPolicy\n  learning_rat: 0.001\n")
-    proc = run("maac_sb3.train", "--algo", "maac", "--conf-file", str(conf), "-f", str(tmp_path), check=False)
-    assert proc.returncode != 0
-    assert "hyperparameter 'learning_rat'" in proc.stderr and "learning_rate" in proc.stderr
-
-
-def test_cli_evaluate_errors(tmp_path):
-    proc = run("maac_sb3.evaluate", "--algo", "maac", "-f", str(tmp_path), check=False)
-    assert proc.returncode != 0 and "no maac run for ForagingSemiClustered-v0" in proc.stderr
+    cases = [
+        ("maac_sb3.train", ["--algo", "sac"], "--algo sac is not one of ours; valid: maac, cpfa, ddsa, ppo"),
+        ("maac_sb3.train", ["--algo", "ddsa", "--env", "CartPole-v1"], "--env CartPole-v1 is not one of our worlds; "
+                                                                       "valid ids: ForagingRandom-v0"),
+        ("maac_sb3.train", ["--algo", "maac", "-params", "batchsize:64"], "hyperparameter 'batchsize' (from"),
+        ("maac_sb3.train", ["--algo", "ddsa", "--env-kwargs", "n_agent:3"], "unknown ForagingConfig field"),
+        ("maac_sb3.train", ["--algo", "maac", "--sampler", "genetic"], "--sampler genetic is not allowed; valid: "
+                                                                       "random, tpe, auto, nsgaii"),
+        ("maac_sb3.train", ["--algo", "maac", "--conf-file", str(conf)], "hyperparameter 'learning_rat'"),
+        ("maac_sb3.evaluate", ["--algo", "maac"], "no maac run for ForagingSemiClustered-v0"),
+    ]
+    extra = {"maac_sb3.train": ["-n", "10", "-f", str(tmp_path)], "maac_sb3.evaluate": ["-f", str(tmp_path)]}
+    procs = run_all([(module, [*args, *extra[module]]) for module, args, _ in cases])
+    for (module, args, message), proc in zip(cases, procs):
+        assert proc.returncode != 0, (module, args)
+        assert message in proc.stderr + proc.stdout, (module, args, proc.stderr[-2000:])
+    assert "learning_rate" in procs[5].stderr  # the bad yaml key's message lists the valid ones
 
 
 def rewrite_world(path: Path, **fields) -> None:
@@ -224,7 +231,7 @@ def test_cli_enjoy_records_a_gif(tmp_path):
 def test_cli_user_errors_are_one_line_not_a_traceback(tmp_path):
     logs = str(tmp_path / "logs")
     run("maac_sb3.train", "--algo", "ddsa", "--env", ENV, "-f", logs, "--eval-freq", "-1", *SMALL, "-n", "100")
-    for module, args in [
+    cases = [
         ("maac_sb3.train", ["--algo", "ddsa", "--env-kwargs", "n_agents:0", "-n", "10", "-f", logs]),
         ("maac_sb3.evaluate", ["--algo", "ddsa", "-f", logs, "--env", ENV, "--env-kwargs", "n_agents:0"]),
         ("maac_sb3.enjoy", ["--algo", "ddsa", "-f", logs, "--env", ENV, "--gif", str(tmp_path / "x.gif"),
@@ -232,14 +239,15 @@ def test_cli_user_errors_are_one_line_not_a_traceback(tmp_path):
         ("maac_sb3.train", ["--algo", "maac", "-params", "normalize:True", "-n", "10", "-f", logs]),
         ("maac_sb3.train", ["--resume", f"{logs}/ddsa/{ENV}_1", "--env", "ForagingRandom-v0"]),
         ("maac_sb3.evaluate", ["--algo", "ddsa", "-f", logs, "--env", ENV, "--load-last-checkpoint"]),
-    ]:
-        proc = run(module, *args, check=False, timeout=120)
+        ("maac_sb3.train", ["--resume", f"{logs}/maac/{ENV}_9"]),
+    ]
+    procs = run_all(cases)
+    for (module, args), proc in zip(cases, procs):
         assert proc.returncode != 0, (module, args)
         assert "Traceback" not in proc.stderr, (module, args, proc.stderr[-2000:])
         assert f"{module}: error:" in proc.stderr, (module, args, proc.stderr[-2000:])
-    assert "--load-last-checkpoint" in proc.stderr
-    proc = run("maac_sb3.train", "--resume", f"{logs}/maac/{ENV}_9", check=False, timeout=120)
-    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert "--load-last-checkpoint" in procs[-2].stderr
+    proc = procs[-1]
     assert f"--resume {logs}/maac/{ENV}_9: no such run folder" in proc.stderr, proc.stderr[-2000:]
 
 
@@ -299,9 +307,10 @@ def test_cli_bad_values_damaged_files_and_unwritable_folders_are_one_line(tmp_pa
         ("maac_sb3.enjoy", ["--algo", "ddsa", "--model", str(MODELS / "maac_semi.zip"), "--gif",
                             str(tmp_path / "x.gif")], "holds a maac model, not ddsa"),
     ]
-    for module, args, message in cases:
-        extra = ["-n", "10", "-f", str(tmp_path / "logs")] if module.endswith("train") and "-f" not in args else []
-        proc = run(module, *args, *extra, check=False, timeout=120)
+    extra = ["-n", "10", "-f", str(tmp_path / "logs")]
+    procs = run_all([(module, [*args, *(extra if module.endswith("train") and "-f" not in args else [])])
+                     for module, args, _ in cases])
+    for (module, args, message), proc in zip(cases, procs):
         assert proc.returncode != 0, (module, args)
         assert "Traceback" not in proc.stderr, (module, args, proc.stderr[-2000:])
         lines = (proc.stdout + proc.stderr).strip().splitlines()

@@ -23,7 +23,8 @@ TINY = {
     "resume": ["-n", "900"],
     "optimize": ["-n", "300", "--n-trials", "2", "--n-evaluations", "1", "--eval-episodes", "1", "--no-optim-plots",
                  "-params", "learning_starts:64", "buffer_size:5000", "n_envs:2"],
-    "validate": ["--eval-freq", "300", "--eval-episodes", "1"],
+    # validation in the test world's layout, but 100-step episodes (tests/harness/test_cli.py checks the full one)
+    "validate": ["--eval-freq", "300", "--eval-episodes", "1", "--eval-env-kwargs", "max_steps:100"],
     "maac_sb3.evaluate": ["--episodes", "2", "--max-steps", "100", "--no-progress"],
     "maac_sb3.enjoy": ["--max-steps", "20", "--every", "5", "--size", "120"],
 }
