@@ -143,8 +143,8 @@ class ValidationCallback(BaseCallback):
     """Model selection that never touches the test worlds: every ``eval_freq`` calls (vector steps), run the
     model on the validation worlds (maac_sb3/common/seeds.py) of the test world, keep the best.
 
-    Each evaluation runs one 1000-step episode (the test world's length) per validation seed, acting by argmax
-    (``deterministic``), and measures the resources collected by the episode's end. It logs
+    Each evaluation runs one episode of the world it is given (the test world: 1000 steps) per validation seed,
+    acting by argmax (``deterministic``), and measures the resources collected by the episode's end. It logs
     ``validation/collected`` (mean), ``validation/collected_ci95`` and ``validation/best`` to TensorBoard,
     appends a row to ``<save_path>/validation.csv`` and saves the model as ``<save_path>/best_model.zip``
     (what ``evaluate --load-best`` and ``enjoy --load-best`` load) whenever the mean beats every earlier one.

@@ -97,7 +97,8 @@ class ForagingExperimentManager(ExperimentManager):
             valid = sorted(constructor_arguments(self.algo) | ZOO_KEYS)
             raise HarnessError(f"hyperparameter {unknown[0]!r} (from {self.config} or -params) is not a "
                                f"{self.algo} argument; valid keys: {', '.join(valid)}")
-        config_for(self.env_id, **harness_env_kwargs(self.algo, merged))  # bad env kwargs fail here, named
+        for kwargs in (merged, self.eval_env_kwargs):  # bad env kwargs fail here, named, before the run's folder
+            config_for(self.env_id, **harness_env_kwargs(self.algo, kwargs))
         if get(self.algo).storage and self.storage is not None and not self.optimize_hyperparameters:
             hyperparams["storage"] = self.storage  # the GA's study (resumable, shareable)
             if self.study_name is not None:

@@ -216,7 +216,7 @@ def test_a_resume_keeps_the_runs_budget_and_frequencies(tmp_path):
 
     import yaml
 
-    from maac_sb3.train import _kept_frequencies
+    from maac_sb3.train import _kept_frequencies, store_dict
 
     env = "ForagingSemiClustered-v0"
     (tmp_path / env).mkdir()
@@ -229,10 +229,11 @@ def test_a_resume_keeps_the_runs_budget_and_frequencies(tmp_path):
                     "--log-interval", "-1"]
     assert _kept_frequencies(str(tmp_path), env, ["-n", "9000", "--save-freq", "7"])[:2] == ["--eval-freq", "-1"]
     # the world it validated in, when the run's command changed it
-    (tmp_path / env / "args.yml").write_text(yaml.dump({"eval_freq": 300, "eval_env_kwargs": {"max_steps": 100,
-                                                                                              "layout": "random"}}))
-    assert _kept_frequencies(str(tmp_path), env, ["-n", "9000"]) == ["--eval-freq", "300", "--eval-env-kwargs",
-                                                                     "layout:'random'", "max_steps:100"]
+    world = {"max_steps": 100, "layout": "random"}
+    (tmp_path / env / "args.yml").write_text(yaml.dump({"eval_freq": 300, "eval_env_kwargs": world}))
+    kept = _kept_frequencies(str(tmp_path), env, ["-n", "9000"])
+    assert kept == ["--eval-freq", "300", "--eval-env-kwargs", "layout:'random'", "max_steps:100"]
+    assert store_dict(kept, "--eval-env-kwargs") == world  # the words read back as the zoo reads them
 
 
 def test_a_resumed_monitor_drops_a_row_a_kill_cut_short(tmp_path):

@@ -32,16 +32,21 @@ def run(module: str, *args: str, timeout: float = 300, check: bool = True) -> su
     return proc
 
 
-def run_all(calls: list[tuple[str, list[str]]], timeout: float = 180) -> list[subprocess.CompletedProcess]:
+def run_all(calls: list[tuple[str, list[str]]], timeout: float = 300) -> list[subprocess.CompletedProcess]:
     """Several ``run(module, *args, check=False)`` at once, each in its own process: the error cases below spend
     their time starting Python and importing torch, one core each, so two cores take them two at a time."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     procs = [subprocess.Popen([sys.executable, "-m", module, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                               text=True, env=env) for module, args in calls]
     done = []
-    for (module, args), proc in zip(calls, procs):
-        out, err = proc.communicate(timeout=timeout)
-        done.append(subprocess.CompletedProcess([module, *args], proc.returncode, out, err))
+    try:
+        for (module, args), proc in zip(calls, procs):
+            out, err = proc.communicate(timeout=timeout)
+            done.append(subprocess.CompletedProcess([module, *args], proc.returncode, out, err))
+    finally:  # a timeout leaves none of them running
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
     return done
 
 
