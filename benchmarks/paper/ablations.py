@@ -29,7 +29,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
     for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_plan n48_plan_reward n48_plan_demo; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     for n in n48_plan_demo_bc test_world_plan_demo_bc test_world_lookahead_bc test_world_lookahead_site_bc \
-             test_world_lookahead_site3_bc n48_plan_site n48_len200_spu200; do
+             test_world_lookahead_site3_bc test_world_lookahead_bc03 n48_plan_site n48_len200_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n48_buffer_1_5M --skip-evaluation  # on from n48's 1M (start)
     for n in n48_s3 n48_buffer_1_5M_s3 n48_buffer_1M_s3; do  # the buffer test again, on seed 3, with its pair
@@ -201,6 +201,12 @@ ABLATIONS = {
                                           "site_forget_m:0.3", "site_min_richness:3",
                                           params=("demonstrator:'lookahead'", "critic_warmup:4000",
                                                   "demo_bc_weight:1.0")),
+    "test_world_lookahead_bc03": grid("test_world_lookahead_bc with the cloning term at 0.3 (demo_bc_weight 0.3, not "
+                                      "1): at 1 its three seeds hold the lookahead forager's level and no more; a "
+                                      "weaker term leaves MAAC's own update room to improve on the forager, or to "
+                                      "erase it", "n_resources:256", "max_steps:1000", "search_plan:True",
+                                      params=("demonstrator:'lookahead'", "critic_warmup:4000",
+                                              "demo_bc_weight:0.3")),
     "n48_plan_site": grid("the search plan and site memory together (world options search_plan and site_memory): "
                           "DDSA's plan and CPFA's site fidelity for the policy to combine, at n48's rate",
                           "n_resources:48", "search_plan:True", "site_memory:True", params=()),
