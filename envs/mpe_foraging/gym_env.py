@@ -11,8 +11,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .config import ForagingConfig, make_config
-from .config import SITE_RICHNESS_CAP
+from .config import SITE_RICHNESS_CAP, ForagingConfig, make_config
 from .core import N_ACTIONS, ForagingWorld, world_info
 from .rendering import render_view
 
