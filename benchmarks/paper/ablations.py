@@ -29,7 +29,8 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
     for n in n48 n48_anneal n48_site n48_mid n48_spu50 n24to256 n48_plan n48_plan_reward n48_plan_demo; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     for n in n48_plan_demo_bc test_world_plan_demo_bc test_world_lookahead_bc test_world_lookahead_site_bc \
-             test_world_lookahead_site3_bc test_world_lookahead_bc03 n48_plan_site n48_len200_spu200; do
+             test_world_lookahead_site3_bc test_world_lookahead_bc03 test_world_lookahead_site3_plan_bc \
+             n48_plan_site n48_len200_spu200; do
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n48_buffer_1_5M --skip-evaluation  # on from n48's 1M (start)
     for n in n48_s3 n48_buffer_1_5M_s3 n48_buffer_1M_s3; do  # the buffer test again, on seed 3, with its pair
@@ -207,6 +208,16 @@ ABLATIONS = {
                                       "erase it", "n_resources:256", "max_steps:1000", "search_plan:True",
                                       params=("demonstrator:'lookahead'", "critic_warmup:4000",
                                               "demo_bc_weight:0.3")),
+    "test_world_lookahead_site3_plan_bc": grid("test_world_lookahead_site3_bc with the search plan chosen for the "
+                                               "site-returning lookahead forager on the validation worlds (world "
+                                               "options search_plan_gap_m 0.4, search_plan_hit_m 0.38; "
+                                               "benchmarks/paper/forager_bounds.py), where that forager collects "
+                                               "more than with the defaults chosen for the axis rule",
+                                               "n_resources:256", "max_steps:1000", "search_plan:True",
+                                               "search_plan_gap_m:0.4", "search_plan_hit_m:0.38", "site_memory:True",
+                                               "site_forget_m:0.3", "site_min_richness:3",
+                                               params=("demonstrator:'lookahead'", "critic_warmup:4000",
+                                                       "demo_bc_weight:1.0")),
     "n48_plan_site": grid("the search plan and site memory together (world options search_plan and site_memory): "
                           "DDSA's plan and CPFA's site fidelity for the policy to combine, at n48's rate",
                           "n_resources:48", "search_plan:True", "site_memory:True", params=()),

@@ -18,15 +18,18 @@ collect. This measures two controllers with exactly the robots' actions, speed a
 * **reactive + plan + site return**: the same in a world with ``site_memory`` and ``site_forget_m`` (0.3 or 0.5 m,
   chosen on 30 validation worlds of semi-clustered, seeds 20000 onwards, by the lookahead forager): a robot that
   neither holds nor senses goes back to its last pick-up site if it sensed at least 3 others there, until the
-  world forgets the site found empty.
+  world forgets the site found empty;
+* **reactive + chosen plan + site return**: the same with the plan's track spacing and hit radius (world options
+  ``search_plan_gap_m`` and ``search_plan_hit_m``) chosen for this forager on 100 validation worlds; the defaults
+  were chosen for the axis-rule forager without site return (benchmarks/paper/search_plan_diagnostic.py).
 
 The first two each with two steerings, the site-returning one with lookahead only: the axis rule (each move along
 the axis of the larger offset to the goal) and one step of lookahead (maac_sb3.scripted.reactive.lookahead_moves:
 the move whose next position, from the robot's velocity under the world's damping and speed cap, lies nearest the
 goal's zone); the reactive forager with lookahead is ``maac_sb3.scripted.Lookahead``.
 
-Only ``site_forget_m`` is chosen, on the validation worlds; the controllers are fixed, and the test worlds choose
-nothing. Writes benchmarks/results/paper/forager_bounds.{md,csv}.
+Only ``site_forget_m`` and the chosen plan are chosen, on the validation worlds; the controllers are fixed, and the
+test worlds choose nothing. Writes benchmarks/results/paper/forager_bounds.{md,csv}.
 """
 
 from __future__ import annotations
@@ -37,9 +40,13 @@ from benchmarks.paper import common as C
 from maac_sb3.scripted.reactive import HOME, RESOURCE, Lookahead, Reactive, axis_moves, lookahead_moves
 
 CONTROLLERS = ("omniscient, axis rule", "omniscient, lookahead", "reactive + plan, axis rule",
-               "reactive + plan, lookahead", "reactive + plan + site return, lookahead")
+               "reactive + plan, lookahead", "reactive + plan + site return, lookahead",
+               "reactive + chosen plan + site return, lookahead")
 FORGET_M = (0.3, 0.5)  # site_forget_m settings the site-returning forager is tried with on the validation worlds
 SELECT_WORLDS = 30  # validation worlds for that choice (the differences are a few resources: 10 worlds are too few)
+PLAN_GAPS_M = (0.3, 0.4, 0.5, 0.6, 0.75, 1.0)  # search_plan_gap_m settings tried for the chosen plan
+PLAN_HIT_SHARES = (0.5, 0.7, 0.8, 0.9, 0.95)  # search_plan_hit_m as a share of the gap
+PLAN_WORLDS = 100  # validation worlds for the plan's choice (its cells differ by 1-3 resources)
 
 
 class Omniscient:
@@ -79,12 +86,14 @@ class Omniscient:
         return axis_moves(goal), state
 
 
-def measure(controller: str, env_id: str, seeds, forget_m: float = 0.0) -> dict:
+def measure(controller: str, env_id: str, seeds, forget_m: float = 0.0, plan=None) -> dict:
     from maac_sb3.common.evaluation import run_episodes
     from maac_sb3.common.vec_env import ForagingVecEnv
     from mpe_foraging.lookup import config_for
 
     site = dict(site_memory=True, site_forget_m=forget_m) if "site return" in controller else {}
+    if "chosen plan" in controller:
+        site.update(search_plan_gap_m=plan[0], search_plan_hit_m=plan[1])
     config = config_for(env_id, max_steps=C.MAX_STEPS, search_plan=True, **site)
     venv = ForagingVecEnv(len(seeds), config=config)
     lookahead = controller.endswith("lookahead")
@@ -104,11 +113,16 @@ def run(episodes: int = C.EPISODES) -> str:
 
     val = validation_seeds(SELECT_WORLDS)
     semi = C.LAYOUT_IDS["semi-clustered"]
-    choice = {f: float(np.mean(measure(CONTROLLERS[-1], semi, val, f)["collected"])) for f in FORGET_M}
+    choice = {f: float(np.mean(measure(CONTROLLERS[-2], semi, val, f)["collected"])) for f in FORGET_M}
     no_return = float(np.mean(measure("reactive + plan, lookahead", semi, val)["collected"]))
     forget_m = max(choice, key=choice.get)
+    plan_val = validation_seeds(PLAN_WORLDS)
+    plans = {(g, round(g * s, 3)): float(np.mean(measure(CONTROLLERS[-1], semi, plan_val, forget_m,
+                                                           (g, round(g * s, 3)))["collected"]))
+             for g in PLAN_GAPS_M for s in PLAN_HIT_SHARES}
+    plan = max(plans, key=plans.get)
     seeds = C.SEED + np.arange(episodes)
-    cells = {(c, layout): measure(c, env_id, seeds, forget_m) for c in CONTROLLERS
+    cells = {(c, layout): measure(c, env_id, seeds, forget_m, plan) for c in CONTROLLERS
              for layout, env_id in C.LAYOUT_IDS.items()}
     C.write_csv(C.RESULTS / "forager_bounds.csv", [
         {"controller": c, "layout": layout, "collected": float(np.mean(v["collected"])),
@@ -119,6 +133,15 @@ def run(episodes: int = C.EPISODES) -> str:
              "the lookahead forager with the plan and site return: "
              + ", ".join(f"{f} m {v:.1f}" for f, v in choice.items())
              + f" (without site return {no_return:.1f}); chosen: {forget_m} m.", "",
+             f"Choosing the plan for that forager on {PLAN_WORLDS} validation worlds (seeds {plan_val[0]}.."
+             f"{plan_val[-1]}): collected by step {C.MAX_STEPS}, mean over the worlds, for each track spacing "
+             "(`search_plan_gap_m`) and hit radius (`search_plan_hit_m`, as a share of the spacing); chosen: gap "
+             f"{plan[0]} m, hit {plan[1]} m (the world's defaults, 0.5 m and 0.25 m, were chosen for the axis-rule "
+             "forager without site return).", "",
+             "| gap \\ hit | " + " | ".join(f"{s:g} x gap" for s in PLAN_HIT_SHARES) + " |",
+             "|---|" + "---:|" * len(PLAN_HIT_SHARES),
+             *(f"| {g} m | " + " | ".join(f"{plans[g, round(g * s, 3)]:.1f}" for s in PLAN_HIT_SHARES) + " |"
+               for g in PLAN_GAPS_M), "",
              f"{C.seeds_line(episodes)} Collected by step {C.MAX_STEPS} (mean ± 95 % CI), its share of each episode's "
              "physical ceiling, and agent collisions per episode; every controller with MAAC's discrete actions, "
              "speed and physics.", "",
@@ -129,7 +152,8 @@ def run(episodes: int = C.EPISODES) -> str:
             v = cells[c, layout]
             share = 100 * np.mean(v["collected"] / np.maximum(v["ceiling"], 1))
             row.append(f"{C.pm(v['collected'])} ({share:.0f} %; {np.mean(v['agent_collisions']):.0f})")
-        lines.append(f"| {c} | " + " | ".join(row) + " |")
+        label = c.replace("chosen plan", f"plan (gap {plan[0]} m, hit {plan[1]} m)")
+        lines.append(f"| {label} | " + " | ".join(row) + " |")
     ceiling = " | ".join(f"{np.mean(cells[CONTROLLERS[0], layout]['ceiling']):.1f}" for layout in C.LAYOUT_IDS)
 
     def mean(c, layout):
