@@ -210,11 +210,12 @@ ABLATIONS = {
                                               "demo_bc_weight:0.3")),
     "test_world_lookahead_site3_plan_bc": grid("test_world_lookahead_site3_bc with the search plan chosen for the "
                                                "site-returning lookahead forager on the validation worlds (world "
-                                               "options search_plan_gap_m 0.4, search_plan_hit_m 0.38; "
-                                               "benchmarks/paper/forager_bounds.py), where that forager collects "
-                                               "more than with the defaults chosen for the axis rule",
-                                               "n_resources:256", "max_steps:1000", "search_plan:True",
-                                               "search_plan_gap_m:0.4", "search_plan_hit_m:0.38", "site_memory:True",
+                                               "options search_plan_gap_m 2.0, search_plan_hit_m 1.6, "
+                                               "search_plan_rotate; benchmarks/paper/forager_bounds.py), where "
+                                               "that forager collects more than with the defaults chosen for the "
+                                               "axis rule", "n_resources:256", "max_steps:1000", "search_plan:True",
+                                               "search_plan_gap_m:2.0", "search_plan_hit_m:1.6",
+                                               "search_plan_rotate:True", "site_memory:True",
                                                "site_forget_m:0.3", "site_min_richness:3",
                                                params=("demonstrator:'lookahead'", "critic_warmup:4000",
                                                        "demo_bc_weight:1.0")),

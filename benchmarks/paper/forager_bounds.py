@@ -19,9 +19,11 @@ collect. This measures two controllers with exactly the robots' actions, speed a
   chosen on 30 validation worlds of semi-clustered, seeds 20000 onwards, by the lookahead forager): a robot that
   neither holds nor senses goes back to its last pick-up site if it sensed at least 3 others there, until the
   world forgets the site found empty;
-* **reactive + chosen plan + site return**: the same with the plan's track spacing and hit radius (world options
-  ``search_plan_gap_m`` and ``search_plan_hit_m``) chosen for this forager on 100 validation worlds; the defaults
-  were chosen for the axis-rule forager without site return (benchmarks/paper/search_plan_diagnostic.py).
+* **reactive + chosen plan + site return**: the same with the plan's track spacing, hit radius and orientation
+  (world options ``search_plan_gap_m``, ``search_plan_hit_m`` and ``search_plan_rotate``: each robot's spiral
+  turned by a quarter turn more than the last robot's, so that they set out north, east, south and west) chosen
+  for this forager on 100 validation worlds; the defaults were chosen for the axis-rule forager without site
+  return (benchmarks/paper/search_plan_diagnostic.py).
 
 The first two each with two steerings, the site-returning one with lookahead only: the axis rule (each move along
 the axis of the larger offset to the goal) and one step of lookahead (maac_sb3.scripted.reactive.lookahead_moves:
@@ -44,8 +46,9 @@ CONTROLLERS = ("omniscient, axis rule", "omniscient, lookahead", "reactive + pla
                "reactive + chosen plan + site return, lookahead")
 FORGET_M = (0.3, 0.5)  # site_forget_m settings the site-returning forager is tried with on the validation worlds
 SELECT_WORLDS = 30  # validation worlds for that choice (the differences are a few resources: 10 worlds are too few)
-PLAN_GAPS_M = (0.3, 0.4, 0.5, 0.6, 0.75, 1.0)  # search_plan_gap_m settings tried for the chosen plan
-PLAN_HIT_SHARES = (0.5, 0.7, 0.8, 0.9, 0.95)  # search_plan_hit_m as a share of the gap
+PLAN_GAPS_M = (0.3, 0.4, 0.5, 0.6, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5)  # search_plan_gap_m settings for the plan
+PLAN_HIT_SHARES = (0.5, 0.8, 0.9, 0.95)  # search_plan_hit_m as a share of the gap
+PLAN_ROTATE = (False, True)  # search_plan_rotate settings tried for the chosen plan
 PLAN_WORLDS = 100  # validation worlds for the plan's choice (its cells differ by 1-3 resources)
 
 
@@ -86,6 +89,11 @@ class Omniscient:
         return axis_moves(goal), state
 
 
+def plan_label(plan) -> str:
+    """``gap 0.4 m, hit 0.38 m[, turned]`` for a plan (gap, hit, rotate)."""
+    return f"gap {plan[0]} m, hit {plan[1]} m" + (", turned" if plan[2] else "")
+
+
 def measure(controller: str, env_id: str, seeds, forget_m: float = 0.0, plan=None) -> dict:
     from maac_sb3.common.evaluation import run_episodes
     from maac_sb3.common.vec_env import ForagingVecEnv
@@ -93,7 +101,7 @@ def measure(controller: str, env_id: str, seeds, forget_m: float = 0.0, plan=Non
 
     site = dict(site_memory=True, site_forget_m=forget_m) if "site return" in controller else {}
     if "chosen plan" in controller:
-        site.update(search_plan_gap_m=plan[0], search_plan_hit_m=plan[1])
+        site.update(search_plan_gap_m=plan[0], search_plan_hit_m=plan[1], search_plan_rotate=plan[2])
     config = config_for(env_id, max_steps=C.MAX_STEPS, search_plan=True, **site)
     venv = ForagingVecEnv(len(seeds), config=config)
     lookahead = controller.endswith("lookahead")
@@ -117,9 +125,9 @@ def run(episodes: int = C.EPISODES) -> str:
     no_return = float(np.mean(measure("reactive + plan, lookahead", semi, val)["collected"]))
     forget_m = max(choice, key=choice.get)
     plan_val = validation_seeds(PLAN_WORLDS)
-    plans = {(g, round(g * s, 3)): float(np.mean(measure(CONTROLLERS[-1], semi, plan_val, forget_m,
-                                                           (g, round(g * s, 3)))["collected"]))
-             for g in PLAN_GAPS_M for s in PLAN_HIT_SHARES}
+    plans = {(g, round(g * s, 3), r): float(np.mean(measure(CONTROLLERS[-1], semi, plan_val, forget_m,
+                                                              (g, round(g * s, 3), r))["collected"]))
+             for r in PLAN_ROTATE for g in PLAN_GAPS_M for s in PLAN_HIT_SHARES}
     plan = max(plans, key=plans.get)
     seeds = C.SEED + np.arange(episodes)
     cells = {(c, layout): measure(c, env_id, seeds, forget_m, plan) for c in CONTROLLERS
@@ -135,13 +143,15 @@ def run(episodes: int = C.EPISODES) -> str:
              + f" (without site return {no_return:.1f}); chosen: {forget_m} m.", "",
              f"Choosing the plan for that forager on {PLAN_WORLDS} validation worlds (seeds {plan_val[0]}.."
              f"{plan_val[-1]}): collected by step {C.MAX_STEPS}, mean over the worlds, for each track spacing "
-             "(`search_plan_gap_m`) and hit radius (`search_plan_hit_m`, as a share of the spacing); chosen: gap "
-             f"{plan[0]} m, hit {plan[1]} m (the world's defaults, 0.5 m and 0.25 m, were chosen for the axis-rule "
+             "(`search_plan_gap_m`), hit radius (`search_plan_hit_m`, as a share of the spacing) and orientation "
+             f"(`search_plan_rotate`: turned or not); chosen: {plan_label(plan)} (the world's defaults, 0.5 m, "
+             "0.25 m and not turned, were chosen for the axis-rule "
              "forager without site return).", "",
              "| gap \\ hit | " + " | ".join(f"{s:g} x gap" for s in PLAN_HIT_SHARES) + " |",
              "|---|" + "---:|" * len(PLAN_HIT_SHARES),
-             *(f"| {g} m | " + " | ".join(f"{plans[g, round(g * s, 3)]:.1f}" for s in PLAN_HIT_SHARES) + " |"
-               for g in PLAN_GAPS_M), "",
+             *(f"| {g} m{', turned' if r else ''} | "
+               + " | ".join(f"{plans[g, round(g * s, 3), r]:.1f}" for s in PLAN_HIT_SHARES) + " |"
+               for r in PLAN_ROTATE for g in PLAN_GAPS_M), "",
              f"{C.seeds_line(episodes)} Collected by step {C.MAX_STEPS} (mean ± 95 % CI), its share of each episode's "
              "physical ceiling, and agent collisions per episode; every controller with MAAC's discrete actions, "
              "speed and physics.", "",
@@ -152,7 +162,7 @@ def run(episodes: int = C.EPISODES) -> str:
             v = cells[c, layout]
             share = 100 * np.mean(v["collected"] / np.maximum(v["ceiling"], 1))
             row.append(f"{C.pm(v['collected'])} ({share:.0f} %; {np.mean(v['agent_collisions']):.0f})")
-        label = c.replace("chosen plan", f"plan (gap {plan[0]} m, hit {plan[1]} m)")
+        label = c.replace("chosen plan", f"plan ({plan_label(plan)})")
         lines.append(f"| {label} | " + " | ".join(row) + " |")
     ceiling = " | ".join(f"{np.mean(cells[CONTROLLERS[0], layout]['ceiling']):.1f}" for layout in C.LAYOUT_IDS)
 

@@ -4,7 +4,7 @@
 
 Issue 16 asks for 170 by step 1000 on the semi-clustered test worlds. The best script so far, the lookahead forager
 with the search plan and site return (maac_sb3.scripted.Lookahead in a world with ``search_plan``, ``site_memory``
-and ``site_forget_m`` 0.3; benchmarks/paper/forager_bounds.py), collects 168.5 there (169.7 with the plan that
+and ``site_forget_m`` 0.3; benchmarks/paper/forager_bounds.py), collects 168.5 there (177.2 with the plan that
 forager_bounds.py chooses for it; the variants here keep the world's plan), and MAAC cloned from a
 forager holds its level without adding to it (docs/results.md §6). So a learned forager at 170 needs a better
 forager to learn from, or a policy that finds what the script misses. This tries, on the validation worlds only

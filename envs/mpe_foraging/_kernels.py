@@ -25,8 +25,8 @@ P_MAX_STEPS, P_INTERVAL, P_SITE = 19, 20, 21
 P_TEAM, P_TEAM_CELL, P_HALF_SIZE = 22, 23, 24
 P_RECRUIT, P_RECRUIT_MIN, P_RECRUIT_DECAY, P_RECRUIT_AGE = 25, 26, 27, 28
 P_PLAN, P_PLAN_GAP, P_PLAN_HIT, P_R_PLAN = 29, 30, 31, 32
-P_SITE_FORGET, P_SITE_MIN = 33, 34
-N_PARAMS = 35
+P_SITE_FORGET, P_SITE_MIN, P_PLAN_ROT = 33, 34, 35
+N_PARAMS = 36
 TEAM_ENTRIES = 8  # the visited fraction of each of the 8 blocks of 3 x 3 map cells around an agent's own
 
 SENTINEL = np.float32(1.0e4)  # ground position of a resource that is carried or collected
@@ -281,17 +281,19 @@ def mark_visited(p, pos, visited, idx):
 
 
 @njit(inline="always")
-def _plan_move(plan, w, i, n_agents, gap):
+def _plan_move(plan, w, i, n_agents, gap, rotate):
     """Consume agent i's next search-plan move: its waypoint moves ``gap`` along the current leg (N, E, S, W =
-    +y, +x, -y, -x); a finished leg turns to the next, a finished circuit starts the next. Robot r = i + 1 of n
-    drives legs of r, r, 2r, 2r moves in circuit 0 and 2r + (2j - 1) n, 2r + (2j - 1) n, 2r + 2jn, 2r + 2jn in
-    circuit j >= 1 (DDSA's interleaved square spirals). plan[w, i] = x, y, circuit, leg, moves done in the leg."""
+    +y, +x, -y, -x; with ``rotate`` 1, turned clockwise by i quarter turns); a finished leg turns to the next, a
+    finished circuit starts the next. Robot r = i + 1 of n drives legs of r, r, 2r, 2r moves in circuit 0 and
+    2r + (2j - 1) n, 2r + (2j - 1) n, 2r + 2jn, 2r + 2jn in circuit j >= 1 (DDSA's interleaved square spirals).
+    plan[w, i] = x, y, circuit, leg, moves done in the leg."""
     leg = int(plan[w, i, 3])
-    if leg == 0:
+    heading = (leg + rotate * i) % 4
+    if heading == 0:
         plan[w, i, 1] += gap
-    elif leg == 1:
+    elif heading == 1:
         plan[w, i, 0] += gap
-    elif leg == 2:
+    elif heading == 2:
         plan[w, i, 1] -= gap
     else:
         plan[w, i, 0] -= gap
@@ -320,6 +322,7 @@ def _follow_plan(p, plan, w, i, n_agents, px, py):
     rule, so a spiral that leaves the arena runs along its walls). Returns the waypoints reached: the moves that
     gave a new waypoint within reach (those used up at a wall do not count)."""
     gap = p[P_PLAN_GAP]
+    rotate = 1 if p[P_PLAN_ROT] > _HALF else 0
     hit2 = p[P_PLAN_HIT] * p[P_PLAN_HIT]
     wall = p[P_WALL]
     reached = 0
@@ -328,7 +331,7 @@ def _follow_plan(p, plan, w, i, n_agents, px, py):
         dy = plan[w, i, 1] - py
         if dx * dx + dy * dy >= hit2:
             break
-        _plan_move(plan, w, i, n_agents, gap)
+        _plan_move(plan, w, i, n_agents, gap, rotate)
         if abs(plan[w, i, 0]) > wall or abs(plan[w, i, 1]) > wall:
             plan[w, i, 0] = px
             plan[w, i, 1] = py
@@ -341,11 +344,12 @@ def _follow_plan(p, plan, w, i, n_agents, px, py):
 def start_plans(p, plan, idx):
     """Every agent of worlds ``idx`` at the start of its spiral: the first move out of the nest consumed."""
     N = plan.shape[1]
+    rotate = 1 if p[P_PLAN_ROT] > _HALF else 0
     for w in idx:
         for i in range(N):
             for c in range(5):
                 plan[w, i, c] = _Z
-            _plan_move(plan, w, i, N, p[P_PLAN_GAP])
+            _plan_move(plan, w, i, N, p[P_PLAN_GAP], rotate)
 
 
 @njit(inline="always", fastmath=True)

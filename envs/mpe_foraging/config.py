@@ -84,6 +84,7 @@ class ForagingConfig:
     search_plan: bool = False  # beyond the paper: each agent observes its next waypoint on a spiral of its own
     search_plan_gap_m: float = 0.5  # the spirals' track spacing (DDSA's interleaved spirals, at a sensing agent's g)
     search_plan_hit_m: float = 0.25  # a waypoint this close counts as reached: the plan moves on
+    search_plan_rotate: bool = False  # agent i's spiral turned clockwise by i quarter turns: they set out N, E, S, W
     # --- reward (paper eq. 5 and 6) -------------------------------------------------------------------
     r_coll: float = -3.0
     r_dis: float = -0.1  # per m: the paper's -0.5 per MPE unit of distance (1 unit = 5 m), as its code computes it
@@ -150,6 +151,9 @@ class ForagingConfig:
         if not 0 <= self.site_min_richness <= SITE_RICHNESS_CAP or (self.site_min_richness and not self.site_memory):
             _fail("site_min_richness", self.site_min_richness, f"must be in 0..{SITE_RICHNESS_CAP} (the most a site's "
                   "richness counts), and 0 without site_memory (it decides which sites site_memory keeps)")
+        if self.search_plan_rotate and not self.search_plan:
+            _fail("search_plan_rotate", self.search_plan_rotate, "must be False without search_plan (it turns the "
+                  "plan's spirals)")
         if self.r_plan and not self.search_plan:
             _fail("r_plan", self.r_plan, "must be 0 without search_plan (it rewards the plan's waypoints reached)")
         if self.r_plan < 0:

@@ -156,6 +156,7 @@ def kernel_params(config: ForagingConfig) -> np.ndarray:
     p[K.P_PLAN] = 1.0 if config.search_plan else 0.0
     p[K.P_PLAN_GAP] = config.search_plan_gap_m
     p[K.P_PLAN_HIT] = config.search_plan_hit_m
+    p[K.P_PLAN_ROT] = 1.0 if config.search_plan_rotate else 0.0
     p[K.P_R_PLAN] = config.r_plan
     return p
 

@@ -24,7 +24,8 @@ Agent i observes, in this order (metres, m/s, flags in {0, 1}):
 * ``plan`` (2, only with ``search_plan``): the offset (dx, dy) to its next waypoint on a square spiral of its own
   out of the nest, DDSA's interleaved spirals with track spacing ``search_plan_gap_m``: a waypoint within
   ``search_plan_hit_m`` of the agent is passed and the next one taken; one beyond the agents' reach becomes the
-  agent's own position and is passed at once (so a spiral that has left the arena runs along the walls).
+  agent's own position and is passed at once (so a spiral that has left the arena runs along the walls); with
+  ``search_plan_rotate`` agent i's spiral is turned clockwise by i quarter turns.
 """
 
 from __future__ import annotations

@@ -28,7 +28,7 @@ ROBOT_FIELDS = ("n_agents", "agent_radius_m", "agent_mass_kg", "accel_m_s2", "ac
                 "sensing_radius_m", "n_observed_resources", "n_observed_blocks", "share_detections", "site_memory",
                 "site_forget_m", "site_min_richness", "team_map", "team_map_cell_m", "recruitment",
                 "recruit_min_richness", "recruit_decay_per_step", "search_plan", "search_plan_gap_m",
-                "search_plan_hit_m")
+                "search_plan_hit_m", "search_plan_rotate")
 
 
 def test_world_kwargs(train_kwargs: dict | None) -> dict:

@@ -82,9 +82,10 @@ def recruit_entries(cfg: ForagingConfig, reports, now, xy) -> list[float]:
 
 def plan_move(cfg: ForagingConfig, plan, i) -> None:
     """Consume agent i's next search-plan move in place (plan[i] = x, y, circuit, leg, moves done): DDSA's spiral
-    for robot i + 1 of n_agents, at track spacing search_plan_gap_m."""
+    for robot i + 1 of n_agents, at track spacing search_plan_gap_m; with search_plan_rotate its legs turned
+    clockwise by i quarter turns (N, E, S, W: one step on in that order per turn)."""
     circuit, leg, done = (int(v) for v in plan[i, 2:])
-    plan[i, :2] += cfg.search_plan_gap_m * LEG_DIRECTIONS[leg]
+    plan[i, :2] += cfg.search_plan_gap_m * LEG_DIRECTIONS[(leg + i * cfg.search_plan_rotate) % 4]
     done += 1
     if done >= int(leg_length(i + 1, cfg.n_agents, circuit, leg)):
         done, leg = 0, leg + 1

@@ -52,6 +52,7 @@ BAD = {
     "search_plan": "spiral",
     "search_plan_gap_m": 0.25,  # not more than the hit radius (0.25)
     "search_plan_hit_m": -0.1,
+    "search_plan_rotate": True,  # without search_plan
     "r_coll": float("nan"),
     "r_dis": float("inf"),
     "r_hold": "5",

@@ -351,6 +351,32 @@ def test_search_plan_follows_each_robots_spiral_and_runs_along_walls():
     assert make_config().search_plan is False and ForagingWorld(make_config(), 1).layout.dim == 50  # off by default
 
 
+def test_search_plan_rotate_turns_robot_i_by_i_quarter_turns():
+    # with search_plan_rotate robot r = i + 1 drives its legs turned clockwise by i quarter turns: N, E, S, W for
+    # robot 1, E, S, W, N for robot 2, and so on, so the four set out north, east, south and west
+    w = scene([[3.0, -3.0], [-3.0, -3.0], [3.0, 3.0], [-3.0, 3.0]], contact_force=0.0, search_plan=True,
+              search_plan_gap_m=1.0, search_plan_rotate=True)
+    s = w.state
+    w.reset([0])
+    np.testing.assert_allclose(s.plan[0, :, :2], [[0, 1], [1, 0], [0, -1], [-1, 0]])
+
+    def visit(i, xy):  # put robot i within the hit radius (0.25 m) of xy, the others far off, and step once
+        s.pos[0] = [[3.0, -3.0], [-3.0, -3.0], [3.0, 3.0], [-3.0, 3.0]]
+        s.pos[0, i] = xy
+        s.vel[0] = 0.0
+        run(w, NOOP)
+        return s.plan[0, i, :2].tolist()
+
+    # robot 2's circuit 0: legs E, S, W, N of 2, 2, 4, 4 moves (its first move was taken at the reset)
+    assert visit(1, [1.0, 0.1]) == [2.0, 0.0]
+    assert visit(1, [2.0, 0.0]) == [2.0, -1.0]  # the E leg done: south
+    assert visit(1, [2.0, -1.0]) == [2.0, -2.0]
+    assert visit(1, [2.0, -2.0]) == [1.0, -2.0]  # then west
+    assert visit(3, [-1.0, 0.0]) == [-2.0, 0.0]  # robot 4 (three quarter turns: legs W, N, E, S of 4, 4, 8, 8)
+    np.testing.assert_allclose(s.plan[0, 3, 2:], [0, 0, 2])  # circuit 0, its W leg, 2 of 4 moves done
+    assert make_config().search_plan_rotate is False  # off by default
+
+
 def test_plan_reward_pays_an_empty_robot_per_waypoint_reached_and_none_at_walls():
     # no resource on the ground: an empty robot's reward is r_plan per waypoint reached, a holding one's only its
     # distance to the nest (it passes its waypoints unrewarded)
@@ -562,8 +588,11 @@ def test_kernel_matches_reference_dense_with_blocks_and_sharing():
 
 def test_kernel_matches_reference_with_site_min_richness():
     # a crowded semi-clustered world: pick-ups among singles sense fewer than 3 others, in piles more
+    # (and the search plan, its spirals turned: search_plan_rotate)
     cfg = make_config(layout="semi_clustered", n_resources=64, arena_half_size_m=2.4, nest_radius_m=0.3,
-                      site_memory=True, site_forget_m=0.5, site_min_richness=3, max_steps=40, metrics_interval=10)
+                      site_memory=True, site_forget_m=0.5, site_min_richness=3, search_plan=True,
+                      search_plan_gap_m=0.3, search_plan_hit_m=0.15, search_plan_rotate=True, max_steps=40,
+                      metrics_interval=10)
     picks, _, _, poor = _compare(cfg, worlds=8, steps=80)
     assert picks > poor > 0  # some sites kept, some pick-ups too poor to keep one
 
