@@ -64,6 +64,10 @@ PRESETS = [
     Preset("+ search plan, lookahead forager, rich sites only, cloning term, test-sized training world",
            "test_world_lookahead_site3_bc", "test_world_lookahead_site_bc keeping only sites where the robot sensed "
            "at least 3 others (world option site_min_richness 3), so the site flag says whether to go back"),
+    Preset("+ chosen search plan, lookahead forager, rich sites only, cloning term, test-sized training world",
+           "test_world_lookahead_site3_plan_bc", "test_world_lookahead_site3_bc with the plan chosen for its forager "
+           "on the validation worlds: 2 m tracks, a 1.6 m hit radius, each robot's spiral turned a quarter turn from "
+           "the last one's (world options search_plan_gap_m, search_plan_hit_m, search_plan_rotate)"),
     Preset("+ search plan and site memory, reference rate", "n48_plan_site", "n48 plus the search plan and site "
            "memory (world options search_plan and site_memory)"),
     Preset("+ site memory", "n48_spu200_site", "the centre plus site memory (world option site_memory)"),

@@ -25,7 +25,7 @@ collect. This measures two controllers with exactly the robots' actions, speed a
   for this forager on 100 validation worlds; the defaults were chosen for the axis-rule forager without site
   return (benchmarks/paper/search_plan_diagnostic.py).
 
-The first two each with two steerings, the site-returning one with lookahead only: the axis rule (each move along
+The first two each with two steerings, the site-returning ones with lookahead only: the axis rule (each move along
 the axis of the larger offset to the goal) and one step of lookahead (maac_sb3.scripted.reactive.lookahead_moves:
 the move whose next position, from the robot's velocity under the world's damping and speed cap, lies nearest the
 goal's zone); the reactive forager with lookahead is ``maac_sb3.scripted.Lookahead``.
@@ -49,7 +49,7 @@ SELECT_WORLDS = 30  # validation worlds for that choice (the differences are a f
 PLAN_GAPS_M = (0.3, 0.4, 0.5, 0.6, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5)  # search_plan_gap_m settings for the plan
 PLAN_HIT_SHARES = (0.5, 0.8, 0.9, 0.95)  # search_plan_hit_m as a share of the gap
 PLAN_ROTATE = (False, True)  # search_plan_rotate settings tried for the chosen plan
-PLAN_WORLDS = 100  # validation worlds for the plan's choice (its cells differ by 1-3 resources)
+PLAN_WORLDS = 100  # validation worlds for the plan's choice (near its top, cells differ by a resource or less)
 
 
 class Omniscient:
@@ -141,7 +141,7 @@ def run(episodes: int = C.EPISODES) -> str:
              "the lookahead forager with the plan and site return: "
              + ", ".join(f"{f} m {v:.1f}" for f, v in choice.items())
              + f" (without site return {no_return:.1f}); chosen: {forget_m} m.", "",
-             f"Choosing the plan for that forager on {PLAN_WORLDS} validation worlds (seeds {plan_val[0]}.."
+             f"Choosing the plan for that forager on {PLAN_WORLDS} validation worlds ({semi}, seeds {plan_val[0]}.."
              f"{plan_val[-1]}): collected by step {C.MAX_STEPS}, mean over the worlds, for each track spacing "
              "(`search_plan_gap_m`), hit radius (`search_plan_hit_m`, as a share of the spacing) and orientation "
              f"(`search_plan_rotate`: turned or not); chosen: {plan_label(plan)} (the world's defaults, 0.5 m, "

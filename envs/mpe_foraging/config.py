@@ -84,7 +84,7 @@ class ForagingConfig:
     search_plan: bool = False  # beyond the paper: each agent observes its next waypoint on a spiral of its own
     search_plan_gap_m: float = 0.5  # the spirals' track spacing (DDSA's interleaved spirals, at a sensing agent's g)
     search_plan_hit_m: float = 0.25  # a waypoint this close counts as reached: the plan moves on
-    search_plan_rotate: bool = False  # agent i's spiral turned clockwise by i quarter turns: they set out N, E, S, W
+    search_plan_rotate: bool = False  # agent i's spiral turned clockwise by i quarter turns (N, E, S, W, N, ...)
     # --- reward (paper eq. 5 and 6) -------------------------------------------------------------------
     r_coll: float = -3.0
     r_dis: float = -0.1  # per m: the paper's -0.5 per MPE unit of distance (1 unit = 5 m), as its code computes it

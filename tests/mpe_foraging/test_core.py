@@ -535,7 +535,7 @@ def _compare(cfg, worlds=16, steps=120, seed=0):
         w = ForagingWorld(cfg, worlds, parallel=parallel)
         w.reset(np.arange(worlds) + 100)
         np.testing.assert_allclose(_canonical(cfg, w.obs), _canonical(cfg, reference_observe(cfg, w.state)), atol=2e-5)
-        picks = deps = forgets = poor = 0
+        picks = deps = forgets = poor = moves = 0
         for t in range(steps):
             if cfg.action_mode == "velocity":
                 act = rng.uniform(-0.25, 0.25, (worlds, cfg.n_agents, 2)).astype(np.float32)
@@ -564,9 +564,10 @@ def _compare(cfg, worlds=16, steps=120, seed=0):
             deps += res.deposits.sum()
             forgets += int(((before.site[..., 2] > 0.5) & (s_ref.site[..., 2] < 0.5)).sum())
             poor += int(((before.held < 0) & (s_ref.held >= 0) & (s_ref.site[..., 2] < 0.5)).sum())  # no site kept
+            moves += int((before.plan[..., 2:] != s_ref.plan[..., 2:]).any(axis=-1).sum())  # plans moved on
             # lockstep: continue both from the reference state, so stiff contacts cannot amplify rounding
             w.state = s_ref
-    return picks, deps, forgets, poor
+    return picks, deps, forgets, poor, moves
 
 
 def test_kernel_matches_reference_semi_clustered():
@@ -582,7 +583,7 @@ def test_kernel_matches_reference_dense_with_blocks_and_sharing():
                       recruitment=True, recruit_min_richness=1, recruit_decay_per_step=0.1, search_plan=True,
                       search_plan_gap_m=0.3, search_plan_hit_m=0.15, r_plan=0.5, max_steps=40,
                       metrics_interval=10)
-    picks, deps, forgets, _ = _compare(cfg, worlds=8, steps=80)
+    picks, deps, forgets, *_ = _compare(cfg, worlds=8, steps=80)
     assert picks > 10 and deps > 0 and forgets > 0  # site_forget_m 1 m: random walkers forget a few sites
 
 
@@ -593,8 +594,9 @@ def test_kernel_matches_reference_with_site_min_richness():
                       site_memory=True, site_forget_m=0.5, site_min_richness=3, search_plan=True,
                       search_plan_gap_m=0.3, search_plan_hit_m=0.15, search_plan_rotate=True, max_steps=40,
                       metrics_interval=10)
-    picks, _, _, poor = _compare(cfg, worlds=8, steps=80)
+    picks, _, _, poor, moves = _compare(cfg, worlds=8, steps=80)
     assert picks > poor > 0  # some sites kept, some pick-ups too poor to keep one
+    assert moves > 0  # random walkers reach some waypoints of their turned spirals
 
 
 def test_kernel_matches_reference_velocity_and_holding_reward():
