@@ -46,8 +46,8 @@ The same rows as trials of an optuna study, so that the queue spreads over machi
 one after another, as the loop above does.
 
 Then training seeds 1 and 2 of the rows that lead (``<row>_s1``, ``<row>_s2``: n48, n48_spu200,
-n48_spu200_site, n48_spu200_anneal, n48_plan and test_world_lookahead_bc so far; n48 also seed 3); the table adds
-each group's mean over its seeds, with a 95 % CI over the seeds.
+n48_spu200_site, n48_spu200_anneal, n48_plan, test_world_lookahead_bc and test_world_lookahead_site3_plan_bc so
+far; n48 also seed 3); the table adds each group's mean over its seeds, with a 95 % CI over the seeds.
 """
 
 from __future__ import annotations
@@ -226,7 +226,8 @@ ABLATIONS = {
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }
 # training seeds 1 and 2 of the rows that lead, so a difference counts only beyond the spread between seeds
-for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal", "n48_plan", "test_world_lookahead_bc"):
+for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal", "n48_plan", "test_world_lookahead_bc",
+              "test_world_lookahead_site3_plan_bc"):
     for _seed in (1, 2):
         ABLATIONS[f"{_base}_s{_seed}"] = replace(ABLATIONS[_base], note=f"{ABLATIONS[_base].note}; training seed "
                                                  f"{_seed}", seed=_seed)
