@@ -7,15 +7,16 @@ model once): every committed training seed of maac_semi (maac_semi, maac_semi_s1
 checkpoint on the validation worlds and by its last, from the runs' committed policy snapshots
 (benchmarks/paper/models/<run>/<transitions>.pt), acting by argmax and sampled, on the test worlds of the three
 layouts; a cell is the mean over the seeds with a 95 % CI over the seeds' means. CPFA's and DDSA's rows come from
-the experiments' CSVs in benchmarks/results/paper/ (Table II, Fig. 6, Fig. 8). Beyond the paper, the preset
-maac_forager (the grid row test_world_lookahead_bc, maac_sb3/hyperparams/maac_forager.yml) gets a row from
-beyond.csv (benchmarks/paper/beyond.py) once it has three training seeds. Writes headline.{md,csv};
+the experiments' CSVs in benchmarks/results/paper/ (Table II, Fig. 6, Fig. 8). Beyond the paper, each preset of
+:data:`BEYOND` (maac_sb3/hyperparams/<preset>.yml, one grid row each) gets a row from beyond.csv
+(benchmarks/paper/beyond.py) once its row has three training seeds. Writes headline.{md,csv};
 tests/test_results_docs.py checks that the README quotes it.
 """
 
 from __future__ import annotations
 
 import csv
+from dataclasses import dataclass
 
 from benchmarks.paper import common as C
 
@@ -23,8 +24,30 @@ CONTROLLERS = ("CPFA", "DDSA")  # from the experiments' CSVs; MAAC's rows are me
 MAAC_GROUP = "maac_semi"  # MAAC trained on semi-clustered, with its seed runs maac_semi_s3, maac_semi_s4
 PAPER = {"MAAC": "133.58 (+9.1 % / -11.3 %)", "CPFA": "73.89 (-21.9 % / -30.7 %)"}
 WHICH = C.WHICH
-FORAGER_GROUP = "test_world_lookahead_bc"  # the preset maac_forager's grid row (its seeds: <row>_s1, <row>_s2)
 FORAGER_SEEDS = 3  # what the README states holds over three training seeds
+
+
+@dataclass(frozen=True)
+class BeyondPreset:
+    """A preset beyond the paper that the headline reports once its grid row has FORAGER_SEEDS training seeds."""
+
+    preset: str  # maac_sb3/hyperparams/<preset>.yml: the paper preset with what the row changes, nothing else
+    group: str  # its grid row in benchmarks/paper/ablations.py (its seeds: <row>_s1, <row>_s2)
+    label: str  # the headline row's words
+    what: str  # the note under the table
+
+
+BEYOND = (
+    BeyondPreset("maac_forager", "test_world_lookahead_bc", "MAAC from the lookahead forager",
+                 "the search plan, cloned from a script and held by a cloning term, trained on 256 resources in "
+                 "1000-step episodes"),
+    BeyondPreset("maac_forager_site_plan", "test_world_lookahead_site3_plan_bc",
+                 "MAAC from the site-returning lookahead forager with the chosen plan",
+                 "maac_forager with site memory that keeps only rich sites and forgets one found empty, and the "
+                 "search plan chosen for its forager on the validation worlds: 2 m tracks, a 1.6 m hit radius, "
+                 "each robot's spiral turned a quarter turn from the last one's"),
+)
+FORAGER_GROUP = BEYOND[0].group  # maac_forager's row, the first preset beyond the paper
 
 
 def read(name: str) -> list[dict]:
@@ -73,16 +96,16 @@ def maac_line(row: dict, blocks: str) -> str:
             f"{row['agent_collisions_mean']:.1f} | {blocks} |")
 
 
-def forager_line(beyond: list[dict]) -> str | None:
-    """The maac_forager preset's row from beyond.csv (best on validation, argmax), once it has FORAGER_SEEDS
-    seeds; None before."""
-    got = {r["layout"]: r for r in beyond if r["group"] == FORAGER_GROUP and r["mode"] == "argmax"}
+def forager_line(beyond: list[dict], preset: BeyondPreset = BEYOND[0]) -> str | None:
+    """A preset's row from beyond.csv (best on validation, argmax), once it has FORAGER_SEEDS seeds; None
+    before."""
+    got = {r["layout"]: r for r in beyond if r["group"] == preset.group and r["mode"] == "argmax"}
     if any(d not in got or int(got[d]["seeds"]) < FORAGER_SEEDS for d in C.LAYOUT_IDS):
         return None
     semi = float(got["semi-clustered"]["collected_mean"])
     change = [100 * (float(got[d]["collected_mean"]) - semi) / semi for d in ("random", "clustered")]
     seeds = got["semi-clustered"]["seeds"]
-    return (f"| MAAC from the lookahead forager (maac_forager), best on validation ({seeds} training seeds) | "
+    return (f"| {preset.label} ({preset.preset}), best on validation ({seeds} training seeds) | "
             f"{semi:.1f} ± {float(got['semi-clustered']['collected_ci95']):.1f} ({change[0]:+.1f} % / "
             f"{change[1]:+.1f} %) | – | {float(got['semi-clustered']['agent_collisions_mean']):.1f} | – |")
 
@@ -95,9 +118,8 @@ def table(episodes: int) -> tuple[list[str], list[dict]]:
     for row in maac:
         label = f"MAAC{' sampled' if row['mode'] == 'sampled' else ''}, {WHICH[row['selection']]}"
         lines.append(maac_line(row, cell(f8, "block_collisions_mean", controller=label)))
-    forager = forager_line(read("beyond"))
-    if forager is not None:
-        lines.append(forager)
+    beyond = read("beyond")
+    lines += [line for p in BEYOND if (line := forager_line(beyond, p)) is not None]
     f6 = read("fig6")
     for k in CONTROLLERS:
         semi = cell(t2, "collected_mean", controller=k, distribution="semi-clustered")
@@ -119,10 +141,9 @@ def run(episodes: int = C.EPISODES) -> str:
     lines = [C.seeds_line(episodes), "", *lines, *C.seeds_note(C.maac_entries(MAAC_GROUP)), "",
              "MAAC is trained on semi-clustered. Its block collisions are maac_blocks' (Fig. 8). CPFA and DDSA come "
              "from Table II and Fig. 6. docs/results.md has every experiment.",
-             *(["", "Beyond the paper, MAAC from the lookahead forager (preset maac_forager: the search plan, cloned "
-                "from a script and held by a cloning term, trained on 256 resources in 1000-step episodes) is from "
-                "beyond.md (benchmarks/paper/beyond.py), over its training seeds by argmax."]
-               if forager_line(read("beyond")) else [])]
+             *(["", "Beyond the paper, from beyond.md (benchmarks/paper/beyond.py), over their training seeds by "
+                "argmax: " + "; ".join(f"{p.label} (preset {p.preset}: {p.what})" for p in shown) + "."]
+               if (shown := [p for p in BEYOND if forager_line(read("beyond"), p)]) else [])]
     return C.write_md(C.RESULTS / "headline.md", "Headline: the paper's experiments on our world", lines)
 
 

@@ -539,24 +539,27 @@ def test_the_buffer_row_of_another_seed_is_shown_beside_its_grid_row_pair():
     assert A.paired_table({"n48_buffer_1_5M_s3": rows("n48_buffer_1_5M_s3", 70)}, episodes=1) == []  # no pair yet
 
 
-def test_the_forager_preset_is_its_grid_row_and_nothing_else():
-    """maac_forager.yml is the paper preset with what the grid row test_world_lookahead_bc changes."""
+@pytest.mark.parametrize("index", [0, 1])
+def test_each_preset_beyond_the_paper_is_its_grid_row_and_nothing_else(index):
+    """maac_forager.yml (maac_forager_site_plan.yml) is the paper preset with what the grid row
+    test_world_lookahead_bc (test_world_lookahead_site3_plan_bc) changes."""
     import ast
 
     import yaml
 
     from benchmarks.paper.ablations import ABLATIONS
-    from benchmarks.paper.headline import FORAGER_GROUP
+    from benchmarks.paper.headline import BEYOND
 
     hyper = C.ROOT / "maac_sb3" / "hyperparams"
-    row = ABLATIONS[FORAGER_GROUP]  # the row the headline reports as maac_forager
+    preset = BEYOND[index]
+    row = ABLATIONS[preset.group]  # the row the headline reports as the preset
     for env_id in ("ForagingRandom-v0", "ForagingSemiClustered-v0", "ForagingClustered-v0", "ForagingRandomBlocks-v0"):
         paper = yaml.safe_load((hyper / "maac.yml").read_text())[env_id]
         expected = {**paper, "n_timesteps": row.budget}
         expected["env_kwargs"] = {**paper["env_kwargs"], **{k: ast.literal_eval(v) for k, v in
                                                             (kv.split(":", 1) for kv in row.env_kwargs)}}
         expected.update({k: ast.literal_eval(v) for k, v in (kv.split(":", 1) for kv in row.params)})
-        assert yaml.safe_load((hyper / "maac_forager.yml").read_text())[env_id] == expected
+        assert yaml.safe_load((hyper / f"{preset.preset}.yml").read_text())[env_id] == expected
 
 
 def test_the_headline_gains_the_forager_preset_only_with_three_seeds():
