@@ -47,7 +47,6 @@ BEYOND = (
                  "search plan chosen for its forager on the validation worlds: 2 m tracks, a 1.6 m hit radius, "
                  "each robot's spiral turned a quarter turn from the last one's"),
 )
-FORAGER_GROUP = BEYOND[0].group  # maac_forager's row, the first preset beyond the paper
 
 
 def read(name: str) -> list[dict]:
@@ -110,6 +109,11 @@ def forager_line(beyond: list[dict], preset: BeyondPreset = BEYOND[0]) -> str | 
             f"{change[1]:+.1f} %) | – | {float(got['semi-clustered']['agent_collisions_mean']):.1f} | – |")
 
 
+def shown_presets(beyond: list[dict]) -> list[BeyondPreset]:
+    """The presets of BEYOND whose rows have FORAGER_SEEDS seeds in beyond.csv: the ones the headline shows."""
+    return [p for p in BEYOND if forager_line(beyond, p) is not None]
+
+
 def table(episodes: int) -> tuple[list[str], list[dict]]:
     t2, f8 = read("table2"), read("fig8")
     lines = ["| controller | collected by step 1000, semi-clustered (random / clustered change) | paper | agent "
@@ -119,7 +123,7 @@ def table(episodes: int) -> tuple[list[str], list[dict]]:
         label = f"MAAC{' sampled' if row['mode'] == 'sampled' else ''}, {WHICH[row['selection']]}"
         lines.append(maac_line(row, cell(f8, "block_collisions_mean", controller=label)))
     beyond = read("beyond")
-    lines += [line for p in BEYOND if (line := forager_line(beyond, p)) is not None]
+    lines += [forager_line(beyond, p) for p in shown_presets(beyond)]
     f6 = read("fig6")
     for k in CONTROLLERS:
         semi = cell(t2, "collected_mean", controller=k, distribution="semi-clustered")
@@ -143,7 +147,7 @@ def run(episodes: int = C.EPISODES) -> str:
              "from Table II and Fig. 6. docs/results.md has every experiment.",
              *(["", "Beyond the paper, from beyond.md (benchmarks/paper/beyond.py), over their training seeds by "
                 "argmax: " + "; ".join(f"{p.label} (preset {p.preset}: {p.what})" for p in shown) + "."]
-               if (shown := [p for p in BEYOND if forager_line(read("beyond"), p)]) else [])]
+               if (shown := shown_presets(read("beyond"))) else [])]
     return C.write_md(C.RESULTS / "headline.md", "Headline: the paper's experiments on our world", lines)
 
 

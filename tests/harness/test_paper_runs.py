@@ -539,10 +539,9 @@ def test_the_buffer_row_of_another_seed_is_shown_beside_its_grid_row_pair():
     assert A.paired_table({"n48_buffer_1_5M_s3": rows("n48_buffer_1_5M_s3", 70)}, episodes=1) == []  # no pair yet
 
 
-@pytest.mark.parametrize("index", [0, 1])
-def test_each_preset_beyond_the_paper_is_its_grid_row_and_nothing_else(index):
-    """maac_forager.yml (maac_forager_site_plan.yml) is the paper preset with what the grid row
-    test_world_lookahead_bc (test_world_lookahead_site3_plan_bc) changes."""
+def test_each_preset_beyond_the_paper_is_its_grid_row_and_nothing_else():
+    """Each preset of headline.BEYOND (maac_forager.yml, maac_forager_site_plan.yml) is the paper preset with what
+    its grid row changes, and nothing else."""
     import ast
 
     import yaml
@@ -551,22 +550,23 @@ def test_each_preset_beyond_the_paper_is_its_grid_row_and_nothing_else(index):
     from benchmarks.paper.headline import BEYOND
 
     hyper = C.ROOT / "maac_sb3" / "hyperparams"
-    preset = BEYOND[index]
-    row = ABLATIONS[preset.group]  # the row the headline reports as the preset
-    for env_id in ("ForagingRandom-v0", "ForagingSemiClustered-v0", "ForagingClustered-v0", "ForagingRandomBlocks-v0"):
-        paper = yaml.safe_load((hyper / "maac.yml").read_text())[env_id]
-        expected = {**paper, "n_timesteps": row.budget}
-        expected["env_kwargs"] = {**paper["env_kwargs"], **{k: ast.literal_eval(v) for k, v in
-                                                            (kv.split(":", 1) for kv in row.env_kwargs)}}
-        expected.update({k: ast.literal_eval(v) for k, v in (kv.split(":", 1) for kv in row.params)})
-        assert yaml.safe_load((hyper / f"{preset.preset}.yml").read_text())[env_id] == expected
+    for preset in BEYOND:
+        row = ABLATIONS[preset.group]  # the row the headline reports as the preset
+        for env_id in ("ForagingRandom-v0", "ForagingSemiClustered-v0", "ForagingClustered-v0",
+                       "ForagingRandomBlocks-v0"):
+            paper = yaml.safe_load((hyper / "maac.yml").read_text())[env_id]
+            expected = {**paper, "n_timesteps": row.budget}
+            expected["env_kwargs"] = {**paper["env_kwargs"], **{k: ast.literal_eval(v) for k, v in
+                                                                (kv.split(":", 1) for kv in row.env_kwargs)}}
+            expected.update({k: ast.literal_eval(v) for k, v in (kv.split(":", 1) for kv in row.params)})
+            assert yaml.safe_load((hyper / f"{preset.preset}.yml").read_text())[env_id] == expected
 
 
 def test_the_headline_gains_the_forager_preset_only_with_three_seeds():
     from benchmarks.paper import headline as H
 
     def rows(seeds):
-        return [dict(group=H.FORAGER_GROUP, mode=mode, layout=layout, seeds=str(seeds), collected_mean=str(mean),
+        return [dict(group=H.BEYOND[0].group, mode=mode, layout=layout, seeds=str(seeds), collected_mean=str(mean),
                      collected_ci95="2.0", agent_collisions_mean="50.0")
                 for mode in ("argmax", "sampled")
                 for layout, mean in (("random", 176.0), ("semi-clustered", 160.0), ("clustered", 152.0))]
