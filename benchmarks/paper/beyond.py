@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 from benchmarks.paper import ablations as A
 from benchmarks.paper import common as C
+from benchmarks.paper import headline as H
 
 LAYOUTS = {**C.LAYOUT_IDS, "blocks": C.BLOCKS_ID}
 MODES = (("argmax", True), ("sampled", False))
@@ -80,6 +81,22 @@ PRESETS = [
            "mid_episode_starts 0.5)"),
 ]
 BASELINES = {"CPFA (GA-tuned)": "cpfa_semi", "DDSA": "ddsa"}
+PAPER_ROW = "n48"  # the paper preset (maac_sb3/hyperparams/maac.yml) as the grid trains it: 1M of its 3.5M
+
+
+def hyperparams(group: str) -> str:
+    """The shipped preset (maac_sb3/hyperparams/<preset>.yml, ``--conf-file <preset>``) that trains ``group``'s
+    runs, or "" for an ablation that no preset keeps."""
+    if group == PAPER_ROW:
+        return "maac"
+    return next((p.preset for p in H.BEYOND if p.group == group), "")
+
+
+def shown(preset: str, group: str) -> str:
+    """The table's hyperparameters cell for a MAAC row."""
+    if not preset:
+        return "-"
+    return f"`{preset}`" + (" (the paper's, 1M of its 3.5M)" if group == PAPER_ROW else "")
 
 
 def seed_snapshots(group: str, marks: dict[str, int]) -> list[tuple[str, object]]:
@@ -107,10 +124,12 @@ def run(episodes: int = C.EPISODES) -> str:
                 coll, _, _ = C.over_seeds([r.agent_collisions for r in res])
                 semi = (m, coll) if layout == "semi-clustered" else semi
                 cells.append((layout, m, h))
-                rows.append(dict(preset=p.label, group=p.group, mode=mode, layout=layout, seeds=len(seeds),
+                rows.append(dict(preset=p.label, hyperparams=hyperparams(p.group), group=p.group, mode=mode,
+                                 layout=layout, seeds=len(seeds),
                                  runs=" ".join(n for n, _ in seeds), ci_over=over, collected_mean=round(m, 2),
                                  collected_ci95=round(h, 2), agent_collisions_mean=round(coll, 2)))
-            table.append((f"{p.label} ({mode}; {len(seeds)} seed{'s' if len(seeds) > 1 else ''})", cells, semi))
+            table.append((f"{p.label} ({mode}; {len(seeds)} seed{'s' if len(seeds) > 1 else ''})",
+                          shown(hyperparams(p.group), p.group), cells, semi))
     for label, name in BASELINES.items():
         if not C.available(name):
             continue
@@ -121,21 +140,24 @@ def run(episodes: int = C.EPISODES) -> str:
             coll = float(r.agent_collisions.mean())
             semi = (m, coll) if layout == "semi-clustered" else semi
             cells.append((layout, m, h))
-            rows.append(dict(preset=label, group=name, mode="scripted", layout=layout, seeds=1, runs=name,
+            rows.append(dict(preset=label, hyperparams=name, group=name, mode="scripted", layout=layout, seeds=1,
+                             runs=name,
                              ci_over="episodes", collected_mean=round(m, 2), collected_ci95=round(h, 2),
                              agent_collisions_mean=round(coll, 2)))
-        table.append((label, cells, semi))
+        table.append((label, f"models/{name}.zip", cells, semi))
     C.write_csv(C.RESULTS / "beyond.csv", rows)
     lines = [C.seeds_line(episodes), "",
              "Collected by step 1000 (mean ± 95 % CI; MAAC: over training seeds where a row has several, else over "
              "test episodes). Change across layouts: the largest change of random or clustered from semi-clustered. "
-             "Agent collisions on semi-clustered.", "",
-             "| preset | " + " | ".join(LAYOUTS) + " | change across layouts | agent collisions |",
-             "|---|" + "---:|" * (len(LAYOUTS) + 2)]
-    for label, cells, semi in table:
+             "Agent collisions on semi-clustered. Hyperparameters: the shipped preset that trains the row "
+             "(`python -m maac_sb3.train --algo maac --conf-file <preset>`), \"-\" for an ablation no preset "
+             "keeps.", "",
+             "| preset | hyperparameters | " + " | ".join(LAYOUTS) + " | change across layouts | agent collisions |",
+             "|---|---|" + "---:|" * (len(LAYOUTS) + 2)]
+    for label, preset, cells, semi in table:
         by = {layout: (m, h) for layout, m, h in cells}
         change = max(abs(by[k][0] - semi[0]) / max(semi[0], 1e-9) * 100 for k in ("random", "clustered"))
-        lines.append(f"| {label} | " + " | ".join(f"{m:.1f} ± {h:.1f}" for _, m, h in cells)
+        lines.append(f"| {label} | {preset} | " + " | ".join(f"{m:.1f} ± {h:.1f}" for _, m, h in cells)
                      + f" | ±{change:.0f} % | {semi[1]:.1f} |")
     lines += ["", "The rows, each a group of grid runs that differ only in their training seed "
               "(`python benchmarks/paper/ablations.py --train <run>` trains one):", ""]

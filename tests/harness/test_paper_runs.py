@@ -563,6 +563,19 @@ def test_each_preset_beyond_the_paper_is_its_grid_row_and_nothing_else():
             assert yaml.safe_load((hyper / f"{preset.preset}.yml").read_text())[env_id] == expected
 
 
+def test_beyond_names_the_shipped_preset_of_each_row():
+    """beyond.md's hyperparameters column: the paper preset's grid row, each preset of headline.BEYOND, and none for
+    an ablation that no preset keeps; every name it gives is a file we ship."""
+    from benchmarks.paper import beyond as B
+    from benchmarks.paper.headline import BEYOND
+
+    assert B.hyperparams(B.PAPER_ROW) == "maac" and B.hyperparams("n48_spu200_team") == ""
+    assert [B.hyperparams(p.group) for p in BEYOND] == [p.preset for p in BEYOND]
+    named = {B.hyperparams(p.group) for p in B.PRESETS} - {""}
+    assert named == {"maac", *(p.preset for p in BEYOND)}
+    assert all((C.ROOT / "maac_sb3" / "hyperparams" / f"{n}.yml").exists() for n in named)
+
+
 def test_the_headline_gains_the_forager_preset_only_with_three_seeds():
     from benchmarks.paper import headline as H
 
