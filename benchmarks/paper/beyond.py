@@ -36,8 +36,8 @@ class Preset:
 PRESETS = [
     Preset("MAAC, grid centre", "n48_spu200", "the paper's method as the grid's centre: 48 training resources, "
            "100-step episodes, 4 update rounds per 200 transitions"),
-    Preset("MAAC, reference update rate", "n48", "the centre at the MAAC reference's rate: 4 update rounds per 100 "
-           "transitions (the grid's lead)"),
+    Preset("MAAC, paper preset", "n48", "the paper preset (maac.yml) as the grid trains it, 1M transitions: the "
+           "centre at the MAAC reference's rate, 4 update rounds per 100 transitions (the grid's lead)"),
     Preset("+ annealed entropy, reference rate", "n48_anneal", "n48 with alpha annealed from 0.01 to 0.001 over the "
            "run (MAAC option reward_scale_final 1000)"),
     Preset("+ site memory, reference rate", "n48_site", "n48 plus site memory (world option site_memory)"),
