@@ -10,7 +10,8 @@
 #
 # It is the grid row test_world_lookahead_site3_plan_bc of benchmarks/paper/ablations.py (docs/results.md §6): the
 # paper preset (maac.yml) with what that row changes, and nothing else; maac_forager.yml says how the demonstrator,
-# the critic-only rounds and the cloning term work. About 1.2 hours on 2 CPU cores at ~220 transitions/s.
+# the critic-only rounds and the cloning term work. About 1-1.2 hours on 2 cores of an Intel Xeon (220-280
+# transitions/s in its log); a 2-core AMD EPYC ran it at 85-130 transitions/s, about 2.5 hours.
 default: &forager
   n_timesteps: 1000000       # the grid's budget
   policy: MlpPolicy
