@@ -92,8 +92,9 @@ def hyperparams(group: str) -> str:
     return next((p.preset for p in H.BEYOND if p.group == group), "")
 
 
-def shown(preset: str, group: str) -> str:
-    """The table's hyperparameters cell for a MAAC row."""
+def shown(group: str) -> str:
+    """The table's hyperparameters cell for ``group``'s MAAC row."""
+    preset = hyperparams(group)
     if not preset:
         return "-"
     return f"`{preset}`" + (" (the paper's, 1M of its 3.5M)" if group == PAPER_ROW else "")
@@ -129,7 +130,7 @@ def run(episodes: int = C.EPISODES) -> str:
                                  runs=" ".join(n for n, _ in seeds), ci_over=over, collected_mean=round(m, 2),
                                  collected_ci95=round(h, 2), agent_collisions_mean=round(coll, 2)))
             table.append((f"{p.label} ({mode}; {len(seeds)} seed{'s' if len(seeds) > 1 else ''})",
-                          shown(hyperparams(p.group), p.group), cells, semi))
+                          shown(p.group), cells, semi))
     for label, name in BASELINES.items():
         if not C.available(name):
             continue
