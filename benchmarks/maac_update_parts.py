@@ -17,17 +17,13 @@ Writes benchmarks/results/maac_update_parts.md. Time it on a quiet machine (paus
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
-import subprocess
-import sys
-import tempfile
 import time
 from pathlib import Path
 
+from benchmarks.checkouts import ROOT, head, run_in, worktree
 from maac_sb3.common.machine import cpu_name, load_average
 
-ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
 BEFORE = "9a17cce"  # the last commit before the fused attention core and keep_freed_memory
 
@@ -57,14 +53,8 @@ print(f"RESULT {med:.2f} {best:.2f} {faults:.1f}")
 
 
 def fresh_round(root: Path, malloc: bool, buffer: int, rounds: int) -> tuple[float, float, float]:
-    """One round's timing in a fresh interpreter on the code of checkout ``root``: run in ``root`` with it and its
-    envs/ first on PYTHONPATH, so its maac_sb3, mpe_foraging and benchmarks come before the installed ones (an
-    older checkout's benchmarks/ without __init__.py imports as a namespace package)."""
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(root), str(root / "envs")] + ([env["PYTHONPATH"]]
-                                                                           if env.get("PYTHONPATH") else []))
-    out = subprocess.run([sys.executable, "-c", ROUND, str(root), "1" if malloc else "0", str(buffer), str(rounds)],
-                         capture_output=True, text=True, check=True, cwd=root, env=env).stdout
+    """One round's timing in a fresh interpreter on the code of checkout ``root``."""
+    out = run_in(root, ROUND, str(root), "1" if malloc else "0", str(buffer), str(rounds))
     line = next(x for x in out.splitlines() if x.startswith("RESULT"))
     med, best, faults = map(float, line.split()[1:])
     return med, best, faults
@@ -116,18 +106,11 @@ def main() -> None:
     att = attention_rows()
     faults = {m: fresh_round(ROOT, m, 100_000, args.rounds) for m in (False, True)}
     rounds: dict[str, list[tuple[float, float, float]]] = {"before": [], "after": []}
-    with tempfile.TemporaryDirectory() as tmp:
-        old = Path(tmp) / "before"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(old), args.against],
-                       check=True)
-        try:
-            for _ in range(2):
-                rounds["before"].append(fresh_round(old, True, args.buffer_size, args.rounds))
-                rounds["after"].append(fresh_round(ROOT, True, args.buffer_size, args.rounds))
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
-    rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
-                         text=True).stdout.strip()
+    with worktree(args.against) as old:
+        for _ in range(2):
+            rounds["before"].append(fresh_round(old, True, args.buffer_size, args.rounds))
+            rounds["after"].append(fresh_round(ROOT, True, args.buffer_size, args.rounds))
+    rev = head()
     lines = ["# MAAC update round: the speed work, part by part", "",
              f"`python benchmarks/maac_update_parts.py --against {args.against}` at {rev} on {cpu_name()}, 2 torch "
              f"threads; load average before the run {load}.", "",

@@ -1,18 +1,22 @@
 """numba kernels of the batched world: one step of B worlds, and the observation alone (after a reset).
 
-Everything is float32. The loops run over worlds (prange over chunks of worlds in the parallel build, plain
-range in the serial build: the same Python source compiled twice, under two names so that numba caches each
-build apart). The rules are those documented in
+Everything is float32. The work on one chunk of CHUNK worlds is one compiled function (``_step_chunk``,
+``_observe_chunk``); the batch loops over chunks, with prange in the parallel build and plain range in the serial
+build: the same short Python source compiled twice, under two names so that numba caches each build apart. Both
+builds run the same chunk code, so they agree bit for bit, and the large body compiles once, not twice (the
+parallel build of the whole body took numba about a minute on its own). The rules are those documented in
 core.py; tests/mpe_foraging/reference.py re-implements them in plain numpy and pins these kernels.
 """
 
 from __future__ import annotations
 
+import warnings
 from types import FunctionType
 
 import numpy as np
 from llvmlite import ir
 from numba import njit, prange, types
+from numba.core.errors import NumbaPerformanceWarning
 from numba.extending import intrinsic
 
 from .config import SITE_RICHNESS_CAP
@@ -43,6 +47,17 @@ CHUNK = 16  # worlds per parallel task
 RECRUIT_FLOOR = 0.05  # a report of a rich site is gone once its strength exp(-decay x age) is below this
 TILE = 32  # resources per tile of the candidate compaction
 PLAN_MOVES_PER_STEP = 100_000  # a guard: no step consumes more search-plan moves than this (none comes close)
+
+_OPTS = dict(fastmath=True, cache=True, nogil=True)  # the compiled kernels' numba options
+# The chunk functions hold no prange, so they never start threads, but numba's parallel pipeline compiles them to
+# faster code: 13-16 % more env-steps/s for the serial build than the same source compiled plainly, and the
+# parallel build as fast as when its prange loop held the whole body (one 2-core AMD EPYC, alternating
+# processes, 2026-12-22). numba warns that such a function has nothing to parallelise; that one warning, for
+# this file only, is expected (pytest, which resets warning filters per test, takes it from tests/conftest.py).
+_CHUNK_OPTS = dict(_OPTS, parallel=True)
+NOTHING_TO_PARALLELISE = (r"(?s)\s*The keyword argument 'parallel=True' was specified but no transformation"
+                          r".*mpe_foraging.?_kernels\.py")
+warnings.filterwarnings("ignore", message=NOTHING_TO_PARALLELISE, category=NumbaPerformanceWarning)
 
 # discrete actions: no-op, +x, -x, +y, -y (MPE)
 _DIRS = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=np.float32)
@@ -453,44 +468,46 @@ def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site
             obs[w, i, o_plan + 1] = plan[w, i, 1] - py
 
 
-def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, visited, reports, plan, counters, obs,
-                   dmin):
+@njit(**_CHUNK_OPTS)
+def _observe_chunk(c, p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, visited, reports, plan, counters,
+                   obs, dmin):
+    """The observation of chunk ``c`` of CHUNK worlds (both builds of the batch call this one compiled function)."""
     B = pos.shape[0]
     N = pos.shape[1]
     M = res.shape[2]
     s2 = p[P_SENSE] * p[P_SENSE]
     share = p[P_SHARE] > _HALF
-    n_chunks = (B + CHUNK - 1) // CHUNK
+    tk_d = np.empty(max(n_obs_res, n_obs_blk, 1), np.float32)
+    tk_i = np.empty(max(n_obs_res, n_obs_blk, 1), np.int64)
+    d2 = np.empty((N, M), np.float32)
+    cand = np.empty((N, M), np.int32)
+    ncand = np.empty(N, np.int64)
+    dsh = np.empty(M, np.float32)
+    dag = np.empty((N, N), np.float32)
+    best = np.empty(N, np.float32)
+    for w in range(c * CHUNK, min(B, (c + 1) * CHUNK)):
+        _distances(pos, res, w, d2, best)
+        for i in range(N):
+            dmin[w, i] = best[i]
+        _candidates(d2, s2, share, cand, ncand, dsh)
+        _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, reports, plan,
+                       counters[w, 0], obs, tk_d, tk_i, d2, cand, ncand, dsh, dag)
+
+
+def _observe_batch(p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, visited, reports, plan, counters, obs,
+                   dmin):
+    """The observation of every world from its state, into obs (B, N, D) and dmin (B, N)."""
+    n_chunks = (pos.shape[0] + CHUNK - 1) // CHUNK
     for c in prange(n_chunks):
-        tk_d = np.empty(max(n_obs_res, n_obs_blk, 1), np.float32)
-        tk_i = np.empty(max(n_obs_res, n_obs_blk, 1), np.int64)
-        d2 = np.empty((N, M), np.float32)
-        cand = np.empty((N, M), np.int32)
-        ncand = np.empty(N, np.int64)
-        dsh = np.empty(M, np.float32)
-        dag = np.empty((N, N), np.float32)
-        best = np.empty(N, np.float32)
-        for w in range(c * CHUNK, min(B, (c + 1) * CHUNK)):
-            _distances(pos, res, w, d2, best)
-            for i in range(N):
-                dmin[w, i] = best[i]
-            _candidates(d2, s2, share, cand, ncand, dsh)
-            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, reports, plan,
-                           counters[w, 0], obs, tk_d, tk_i, d2, cand, ncand, dsh, dag)
+        _observe_chunk(np.int64(c), p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, visited, reports,
+                       plan, counters, obs, dmin)
 
 
-def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
-                pos, vel, held, res, res_status, blocks, site, visited, reports, plan, contact_aa, contact_ab,
-                counters, collected_at, obs, rewards, done_flags, step_events):
-    """One step of every world, in place.
-
-    site (B, N, 4) float32: each agent's last pick-up site x, y, known (0/1) and the other ground resources
-    it sensed there. visited (B, G, G) uint8: the team map, 1 where an agent's centre has been this episode.
-    reports (B, N, 4) float32: each agent's last report of a rich site: x, y, made (0/1), the step it was made.
-    plan (B, N, 5) float32: each agent's search plan: waypoint x, y, circuit, leg, moves done in the leg.
-    counters (B, 6) int32: step, collected, pickups, agent_collisions, block_collisions, taken_at_start.
-    done_flags (B, 2) bool: terminated, truncated. step_events (B, 2) int32: pick-ups, deposits this step.
-    """
+@njit(**_CHUNK_OPTS)
+def _step_chunk(c, p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v, pos, vel, held, res, res_status, blocks, site,
+                visited, reports, plan, contact_aa, contact_ab, counters, collected_at, obs, rewards, done_flags,
+                step_events):
+    """One step of chunk ``c`` of CHUNK worlds, in place (both builds of the batch call this one compiled function)."""
     B = pos.shape[0]
     N = pos.shape[1]
     M = res.shape[2]
@@ -522,242 +539,259 @@ def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
     use_plan = p[P_PLAN] > _HALF
     rich_min = p[P_RECRUIT_MIN]
     G = visited.shape[1]
-    n_chunks = (B + CHUNK - 1) // CHUNK
-    for c in prange(n_chunks):
-        force = np.empty((N, 2), np.float32)
-        old = np.empty((N, 2), np.float32)
-        held0 = np.empty(N, np.int64)
-        overl = np.empty(N, np.float32)
-        plan_gain = np.empty(N, np.float32)
-        dmin = np.empty(N, np.float32)
-        tk_d = np.empty(max(n_obs_res, n_obs_blk, 1), np.float32)
-        tk_i = np.empty(max(n_obs_res, n_obs_blk, 1), np.int64)
-        d2 = np.empty((N, M), np.float32)
-        cand = np.empty((N, M), np.int32)
-        ncand = np.empty(N, np.int64)
-        dsh = np.empty(M, np.float32)
-        dag = np.empty((N, N), np.float32)
-        for w in range(c * CHUNK, min(B, (c + 1) * CHUNK)):
-            # ---- forces: action + soft contacts on the pre-move positions (MPE) ----
-            for i in range(N):
-                old[i, 0] = pos[w, i, 0]
-                old[i, 1] = pos[w, i, 1]
-                held0[i] = held[w, i]
-                if use_velocity:
-                    # desired velocity (m/step -> m/s), norm capped; the body's acceleration cap still holds
-                    vx = act_v[w, i, 0] / dt
-                    vy = act_v[w, i, 1] / dt
-                    sp = np.sqrt(vx * vx + vy * vy)
-                    if sp > vmax:
-                        vx = vx * (vmax / sp)
-                        vy = vy * (vmax / sp)
-                    ax = (vx - keep * vel[w, i, 0]) / dt
-                    ay = (vy - keep * vel[w, i, 1]) / dt
-                    an = np.sqrt(ax * ax + ay * ay)
-                    if an > accel:
-                        ax = ax * (accel / an)
-                        ay = ay * (accel / an)
-                    force[i, 0] = ax / inv_m
-                    force[i, 1] = ay / inv_m
-                else:
-                    a = act_d[w, i]
-                    force[i, 0] = _DIRS[a, 0] * accel / inv_m
-                    force[i, 1] = _DIRS[a, 1] * accel / inv_m
-            dmin_aa = ra + ra
-            dmin_ab = ra + rb
-            if cf > _Z:
-                for i in range(N):
-                    for j in range(i + 1, N):
-                        dx = pos[w, i, 0] - pos[w, j, 0]
-                        dy = pos[w, i, 1] - pos[w, j, 1]
-                        dist = np.sqrt(dx * dx + dy * dy)
-                        gap = dist - dmin_aa
-                        if gap < _CUTOFF * margin:
-                            f = cf * _softplus_k(-gap, margin) / max(dist, _TINY)
-                            force[i, 0] += f * dx
-                            force[i, 1] += f * dy
-                            force[j, 0] -= f * dx
-                            force[j, 1] -= f * dy
-                for i in range(N):
-                    for b in range(K):
-                        dx = pos[w, i, 0] - blocks[w, b, 0]
-                        dy = pos[w, i, 1] - blocks[w, b, 1]
-                        dist = np.sqrt(dx * dx + dy * dy)
-                        gap = dist - dmin_ab
-                        if gap < _CUTOFF * margin:
-                            f = cf * _softplus_k(-gap, margin) / max(dist, _TINY)
-                            force[i, 0] += f * dx
-                            force[i, 1] += f * dy
-            # ---- integrate: damping, speed cap, walls ----
-            for i in range(N):
-                plan_gain[i] = _Z
-            for i in range(N):
-                vx = keep * vel[w, i, 0] + force[i, 0] * inv_m * dt
-                vy = keep * vel[w, i, 1] + force[i, 1] * inv_m * dt
+    force = np.empty((N, 2), np.float32)
+    old = np.empty((N, 2), np.float32)
+    held0 = np.empty(N, np.int64)
+    overl = np.empty(N, np.float32)
+    plan_gain = np.empty(N, np.float32)
+    dmin = np.empty(N, np.float32)
+    tk_d = np.empty(max(n_obs_res, n_obs_blk, 1), np.float32)
+    tk_i = np.empty(max(n_obs_res, n_obs_blk, 1), np.int64)
+    d2 = np.empty((N, M), np.float32)
+    cand = np.empty((N, M), np.int32)
+    ncand = np.empty(N, np.int64)
+    dsh = np.empty(M, np.float32)
+    dag = np.empty((N, N), np.float32)
+    for w in range(c * CHUNK, min(B, (c + 1) * CHUNK)):
+        # ---- forces: action + soft contacts on the pre-move positions (MPE) ----
+        for i in range(N):
+            old[i, 0] = pos[w, i, 0]
+            old[i, 1] = pos[w, i, 1]
+            held0[i] = held[w, i]
+            if use_velocity:
+                # desired velocity (m/step -> m/s), norm capped; the body's acceleration cap still holds
+                vx = act_v[w, i, 0] / dt
+                vy = act_v[w, i, 1] / dt
                 sp = np.sqrt(vx * vx + vy * vy)
                 if sp > vmax:
                     vx = vx * (vmax / sp)
                     vy = vy * (vmax / sp)
-                x = pos[w, i, 0] + vx * dt
-                y = pos[w, i, 1] + vy * dt
-                # blocks are solid: move until the first block is hit, then slide along its tangent
-                if K > 0:
-                    x, y, vx, vy = _move_past_blocks(pos[w, i, 0], pos[w, i, 1], x - pos[w, i, 0], y - pos[w, i, 1],
-                                                     vx, vy, blocks, w, dmin_ab)
-                if x > wall:
-                    x = wall
-                    vx = min(vx, _Z)
-                elif x < -wall:
-                    x = -wall
-                    vx = max(vx, _Z)
-                if y > wall:
-                    y = wall
-                    vy = min(vy, _Z)
-                elif y < -wall:
-                    y = -wall
-                    vy = max(vy, _Z)
-                pos[w, i, 0] = x
-                pos[w, i, 1] = y
-                vel[w, i, 0] = vx
-                vel[w, i, 1] = vy
-                if use_team:  # the team map: this agent has been here
-                    visited[w, _map_cell(x, p[P_HALF_SIZE], p[P_TEAM_CELL], G),
-                            _map_cell(y, p[P_HALF_SIZE], p[P_TEAM_CELL], G)] = 1
-                if use_plan:  # the search plan: a waypoint reached is passed, and rewarded to an empty agent
-                    reached = _follow_plan(p, plan, w, i, N, x, y)
-                    if held0[i] < 0:
-                        plan_gain[i] = np.float32(reached)
-            # ---- deposit, then pick-up; both decided on the holding state at the start of the step ----
-            n_dep = 0
-            n_pick = 0
-            now = counters[w, 0] + 1
-            for i in range(N):
-                if held0[i] >= 0 and pos[w, i, 0] * pos[w, i, 0] + pos[w, i, 1] * pos[w, i, 1] < dep2:
-                    res_status[w, held0[i]] = 2
-                    held[w, i] = -1
-                    n_dep += 1
-                    if use_recruit and site[w, i, 3] >= rich_min:  # it reports the rich site it came from
-                        reports[w, i, 0] = site[w, i, 0]
-                        reports[w, i, 1] = site[w, i, 1]
-                        reports[w, i, 2] = _ONE
-                        reports[w, i, 3] = np.float32(now)
-            # distances on the new positions serve the pick-up prefilter, the observation and the reward:
-            # a resource within reach of this step's segment is within reach + step length of its end
-            _distances(pos, res, w, d2, dmin)
-            _candidates(d2, cand_r2, share, cand, ncand, dsh)
-            for i in range(N):
-                if held0[i] >= 0:
-                    continue
-                ox = old[i, 0]
-                oy = old[i, 1]
-                sx = pos[w, i, 0] - ox
-                sy = pos[w, i, 1] - oy
-                L2 = sx * sx + sy * sy
-                inv_L2 = _ONE / L2 if L2 > _TINY else _Z
-                for q in range(ncand[i]):
-                    m = cand[i, q]
-                    qx = res[w, 0, m] - ox
-                    qy = res[w, 1, m] - oy
-                    t = (qx * sx + qy * sy) * inv_L2
-                    t = min(max(t, _Z), _ONE)
-                    ex = qx - t * sx
-                    ey = qy - t * sy
-                    if ex * ex + ey * ey < pick2:
-                        # the site: where the resource lay, and how many others this agent senses on the ground
-                        rich = 0
-                        for q2 in range(ncand[i]):
-                            m2 = cand[i, q2]
-                            if m2 != m and res[w, 0, m2] < _HALF_SENTINEL and d2[i, m2] < sense2:
-                                rich += 1
-                        if rich >= site_min:
-                            site[w, i, 0] = res[w, 0, m]
-                            site[w, i, 1] = res[w, 1, m]
-                            site[w, i, 2] = _ONE
-                            site[w, i, 3] = np.float32(min(rich, SITE_RICHNESS_CAP))
-                        else:  # site_min_richness: a poorer site is not kept, and the last one is dropped
-                            site[w, i, :] = _Z
-                        held[w, i] = m
-                        res_status[w, m] = 1
-                        res[w, 0, m] = SENTINEL
-                        res[w, 1, m] = SENTINEL
-                        n_pick += 1
-                        break
-            if n_pick > 0:  # the nearest ground resource may just have been picked up
-                _distances(pos, res, w, d2, dmin)
-            if forget2 > _Z:  # site memory: an empty agent at its site that senses nothing there forgets it
-                for i in range(N):
-                    if held[w, i] < 0 and site[w, i, 2] > _HALF and dmin[i] >= sense2:
-                        fx = pos[w, i, 0] - site[w, i, 0]
-                        fy = pos[w, i, 1] - site[w, i, 1]
-                        if fx * fx + fy * fy < forget2:
-                            site[w, i, :] = _Z
-            # ---- contacts on the new positions: overlap counts and collision events ----
-            n_aa = 0
-            n_ab = 0
-            for i in range(N):
-                overl[i] = _Z
-            two_ra2 = (dmin_aa + margin) * (dmin_aa + margin)
+                ax = (vx - keep * vel[w, i, 0]) / dt
+                ay = (vy - keep * vel[w, i, 1]) / dt
+                an = np.sqrt(ax * ax + ay * ay)
+                if an > accel:
+                    ax = ax * (accel / an)
+                    ay = ay * (accel / an)
+                force[i, 0] = ax / inv_m
+                force[i, 1] = ay / inv_m
+            else:
+                a = act_d[w, i]
+                force[i, 0] = _DIRS[a, 0] * accel / inv_m
+                force[i, 1] = _DIRS[a, 1] * accel / inv_m
+        dmin_aa = ra + ra
+        dmin_ab = ra + rb
+        if cf > _Z:
             for i in range(N):
                 for j in range(i + 1, N):
                     dx = pos[w, i, 0] - pos[w, j, 0]
                     dy = pos[w, i, 1] - pos[w, j, 1]
-                    touching = dx * dx + dy * dy < two_ra2
-                    if touching:
-                        overl[i] += _ONE
-                        overl[j] += _ONE
-                        if not contact_aa[w, i, j]:
-                            n_aa += 1
-                    contact_aa[w, i, j] = touching
-            rab2 = (dmin_ab + margin) * (dmin_ab + margin)
+                    dist = np.sqrt(dx * dx + dy * dy)
+                    gap = dist - dmin_aa
+                    if gap < _CUTOFF * margin:
+                        f = cf * _softplus_k(-gap, margin) / max(dist, _TINY)
+                        force[i, 0] += f * dx
+                        force[i, 1] += f * dy
+                        force[j, 0] -= f * dx
+                        force[j, 1] -= f * dy
             for i in range(N):
                 for b in range(K):
                     dx = pos[w, i, 0] - blocks[w, b, 0]
                     dy = pos[w, i, 1] - blocks[w, b, 1]
-                    touching = dx * dx + dy * dy < rab2
-                    if touching:
-                        overl[i] += _ONE
-                        if not contact_ab[w, i, b]:
-                            n_ab += 1
-                    contact_ab[w, i, b] = touching
-            # ---- observation on the new state; reward (eq. 5 and 6) ----
-            _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, reports, plan, now,
-                           obs, tk_d, tk_i, d2, cand, ncand, dsh, dag)
-            n_holding = 0
+                    dist = np.sqrt(dx * dx + dy * dy)
+                    gap = dist - dmin_ab
+                    if gap < _CUTOFF * margin:
+                        f = cf * _softplus_k(-gap, margin) / max(dist, _TINY)
+                        force[i, 0] += f * dx
+                        force[i, 1] += f * dy
+        # ---- integrate: damping, speed cap, walls ----
+        for i in range(N):
+            plan_gain[i] = _Z
+        for i in range(N):
+            vx = keep * vel[w, i, 0] + force[i, 0] * inv_m * dt
+            vy = keep * vel[w, i, 1] + force[i, 1] * inv_m * dt
+            sp = np.sqrt(vx * vx + vy * vy)
+            if sp > vmax:
+                vx = vx * (vmax / sp)
+                vy = vy * (vmax / sp)
+            x = pos[w, i, 0] + vx * dt
+            y = pos[w, i, 1] + vy * dt
+            # blocks are solid: move until the first block is hit, then slide along its tangent
+            if K > 0:
+                x, y, vx, vy = _move_past_blocks(pos[w, i, 0], pos[w, i, 1], x - pos[w, i, 0], y - pos[w, i, 1],
+                                                 vx, vy, blocks, w, dmin_ab)
+            if x > wall:
+                x = wall
+                vx = min(vx, _Z)
+            elif x < -wall:
+                x = -wall
+                vx = max(vx, _Z)
+            if y > wall:
+                y = wall
+                vy = min(vy, _Z)
+            elif y < -wall:
+                y = -wall
+                vy = max(vy, _Z)
+            pos[w, i, 0] = x
+            pos[w, i, 1] = y
+            vel[w, i, 0] = vx
+            vel[w, i, 1] = vy
+            if use_team:  # the team map: this agent has been here
+                visited[w, _map_cell(x, p[P_HALF_SIZE], p[P_TEAM_CELL], G),
+                        _map_cell(y, p[P_HALF_SIZE], p[P_TEAM_CELL], G)] = 1
+            if use_plan:  # the search plan: a waypoint reached is passed, and rewarded to an empty agent
+                reached = _follow_plan(p, plan, w, i, N, x, y)
+                if held0[i] < 0:
+                    plan_gain[i] = np.float32(reached)
+        # ---- deposit, then pick-up; both decided on the holding state at the start of the step ----
+        n_dep = 0
+        n_pick = 0
+        now = counters[w, 0] + 1
+        for i in range(N):
+            if held0[i] >= 0 and pos[w, i, 0] * pos[w, i, 0] + pos[w, i, 1] * pos[w, i, 1] < dep2:
+                res_status[w, held0[i]] = 2
+                held[w, i] = -1
+                n_dep += 1
+                if use_recruit and site[w, i, 3] >= rich_min:  # it reports the rich site it came from
+                    reports[w, i, 0] = site[w, i, 0]
+                    reports[w, i, 1] = site[w, i, 1]
+                    reports[w, i, 2] = _ONE
+                    reports[w, i, 3] = np.float32(now)
+        # distances on the new positions serve the pick-up prefilter, the observation and the reward:
+        # a resource within reach of this step's segment is within reach + step length of its end
+        _distances(pos, res, w, d2, dmin)
+        _candidates(d2, cand_r2, share, cand, ncand, dsh)
+        for i in range(N):
+            if held0[i] >= 0:
+                continue
+            ox = old[i, 0]
+            oy = old[i, 1]
+            sx = pos[w, i, 0] - ox
+            sy = pos[w, i, 1] - oy
+            L2 = sx * sx + sy * sy
+            inv_L2 = _ONE / L2 if L2 > _TINY else _Z
+            for q in range(ncand[i]):
+                m = cand[i, q]
+                qx = res[w, 0, m] - ox
+                qy = res[w, 1, m] - oy
+                t = (qx * sx + qy * sy) * inv_L2
+                t = min(max(t, _Z), _ONE)
+                ex = qx - t * sx
+                ey = qy - t * sy
+                if ex * ex + ey * ey < pick2:
+                    # the site: where the resource lay, and how many others this agent senses on the ground
+                    rich = 0
+                    for q2 in range(ncand[i]):
+                        m2 = cand[i, q2]
+                        if m2 != m and res[w, 0, m2] < _HALF_SENTINEL and d2[i, m2] < sense2:
+                            rich += 1
+                    if rich >= site_min:
+                        site[w, i, 0] = res[w, 0, m]
+                        site[w, i, 1] = res[w, 1, m]
+                        site[w, i, 2] = _ONE
+                        site[w, i, 3] = np.float32(min(rich, SITE_RICHNESS_CAP))
+                    else:  # site_min_richness: a poorer site is not kept, and the last one is dropped
+                        for e in range(4):
+                            site[w, i, e] = _Z
+                    held[w, i] = m
+                    res_status[w, m] = 1
+                    res[w, 0, m] = SENTINEL
+                    res[w, 1, m] = SENTINEL
+                    n_pick += 1
+                    break
+        if n_pick > 0:  # the nearest ground resource may just have been picked up
+            _distances(pos, res, w, d2, dmin)
+        if forget2 > _Z:  # site memory: an empty agent at its site that senses nothing there forgets it
             for i in range(N):
-                if held[w, i] >= 0:
-                    n_holding += 1
-            hold_term = np.float32(n_holding) if hold_count else np.float32(n_pick)
-            shared = p[P_R_HOLD] * hold_term + p[P_R_DEP] * np.float32(n_dep)
-            for i in range(N):
-                if held[w, i] >= 0:
-                    dist = np.sqrt(pos[w, i, 0] * pos[w, i, 0] + pos[w, i, 1] * pos[w, i, 1])
-                elif dmin[i] < _FAR:
-                    dist = np.sqrt(dmin[i])
-                else:
-                    dist = _Z
-                rewards[w, i] = p[P_R_COLL] * overl[i] + p[P_R_DIS] * dist + shared + p[P_R_PLAN] * plan_gain[i]
-            # ---- counters, checkpoints, episode end ----
-            step = now
-            counters[w, 0] = step
-            counters[w, 1] += n_dep
-            counters[w, 2] += n_pick
-            counters[w, 3] += n_aa
-            counters[w, 4] += n_ab
-            step_events[w, 0] = n_pick
-            step_events[w, 1] = n_dep
-            if step % interval == 0:
-                k = step // interval - 1
-                if k < n_ckpt:
-                    collected_at[w, k] = counters[w, 1]
-            terminated = counters[w, 1] + counters[w, 5] >= M
-            if terminated:
-                for k in range(step // interval, n_ckpt):
-                    collected_at[w, k] = counters[w, 1]
-            done_flags[w, 0] = terminated
-            done_flags[w, 1] = (step >= max_steps) and not terminated
+                if held[w, i] < 0 and site[w, i, 2] > _HALF and dmin[i] >= sense2:
+                    fx = pos[w, i, 0] - site[w, i, 0]
+                    fy = pos[w, i, 1] - site[w, i, 1]
+                    if fx * fx + fy * fy < forget2:
+                        for e in range(4):
+                            site[w, i, e] = _Z
+        # ---- contacts on the new positions: overlap counts and collision events ----
+        n_aa = 0
+        n_ab = 0
+        for i in range(N):
+            overl[i] = _Z
+        two_ra2 = (dmin_aa + margin) * (dmin_aa + margin)
+        for i in range(N):
+            for j in range(i + 1, N):
+                dx = pos[w, i, 0] - pos[w, j, 0]
+                dy = pos[w, i, 1] - pos[w, j, 1]
+                touching = dx * dx + dy * dy < two_ra2
+                if touching:
+                    overl[i] += _ONE
+                    overl[j] += _ONE
+                    if not contact_aa[w, i, j]:
+                        n_aa += 1
+                contact_aa[w, i, j] = touching
+        rab2 = (dmin_ab + margin) * (dmin_ab + margin)
+        for i in range(N):
+            for b in range(K):
+                dx = pos[w, i, 0] - blocks[w, b, 0]
+                dy = pos[w, i, 1] - blocks[w, b, 1]
+                touching = dx * dx + dy * dy < rab2
+                if touching:
+                    overl[i] += _ONE
+                    if not contact_ab[w, i, b]:
+                        n_ab += 1
+                contact_ab[w, i, b] = touching
+        # ---- observation on the new state; reward (eq. 5 and 6) ----
+        _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site, visited, reports, plan, now,
+                       obs, tk_d, tk_i, d2, cand, ncand, dsh, dag)
+        n_holding = 0
+        for i in range(N):
+            if held[w, i] >= 0:
+                n_holding += 1
+        hold_term = np.float32(n_holding) if hold_count else np.float32(n_pick)
+        shared = p[P_R_HOLD] * hold_term + p[P_R_DEP] * np.float32(n_dep)
+        for i in range(N):
+            if held[w, i] >= 0:
+                dist = np.sqrt(pos[w, i, 0] * pos[w, i, 0] + pos[w, i, 1] * pos[w, i, 1])
+            elif dmin[i] < _FAR:
+                dist = np.sqrt(dmin[i])
+            else:
+                dist = _Z
+            rewards[w, i] = p[P_R_COLL] * overl[i] + p[P_R_DIS] * dist + shared + p[P_R_PLAN] * plan_gain[i]
+        # ---- counters, checkpoints, episode end ----
+        step = now
+        counters[w, 0] = step
+        counters[w, 1] += n_dep
+        counters[w, 2] += n_pick
+        counters[w, 3] += n_aa
+        counters[w, 4] += n_ab
+        step_events[w, 0] = n_pick
+        step_events[w, 1] = n_dep
+        if step % interval == 0:
+            k = step // interval - 1
+            if k < n_ckpt:
+                collected_at[w, k] = counters[w, 1]
+        terminated = counters[w, 1] + counters[w, 5] >= M
+        if terminated:
+            for k in range(step // interval, n_ckpt):
+                collected_at[w, k] = counters[w, 1]
+        done_flags[w, 0] = terminated
+        done_flags[w, 1] = (step >= max_steps) and not terminated
 
 
-_OPTS = dict(fastmath=True, cache=True, nogil=True)
+
+def _step_batch(p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v,
+                pos, vel, held, res, res_status, blocks, site, visited, reports, plan, contact_aa, contact_ab,
+                counters, collected_at, obs, rewards, done_flags, step_events):
+    """One step of every world, in place.
+
+    site (B, N, 4) float32: each agent's last pick-up site x, y, known (0/1) and the other ground resources
+    it sensed there. visited (B, G, G) uint8: the team map, 1 where an agent's centre has been this episode.
+    reports (B, N, 4) float32: each agent's last report of a rich site: x, y, made (0/1), the step it was made.
+    plan (B, N, 5) float32: each agent's search plan: waypoint x, y, circuit, leg, moves done in the leg.
+    counters (B, 6) int32: step, collected, pickups, agent_collisions, block_collisions, taken_at_start.
+    done_flags (B, 2) bool: terminated, truncated. step_events (B, 2) int32: pick-ups, deposits this step.
+    """
+    n_chunks = (pos.shape[0] + CHUNK - 1) // CHUNK
+    for c in prange(n_chunks):  # prange's index is unsigned: as int64 both builds call one compiled chunk function
+        _step_chunk(np.int64(c), p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v, pos, vel, held, res, res_status,
+                    blocks, site, visited, reports, plan, contact_aa, contact_ab, counters, collected_at, obs, rewards,
+                    done_flags, step_events)
 
 
 def _build(fn, name: str, parallel: bool):
