@@ -1,6 +1,6 @@
 """What the speed work on MAAC's update round bought, part by part, measured in one run.
 
-    python benchmarks/maac_update_parts.py [--against REV] [--rounds 40]
+    python benchmarks/maac_update_parts.py [--against REV] [--rounds 40] [--out NAME.md]
 
 * the critic's attention core alone, on the paper's shapes (6 agents, batch 1024, 4 heads of 32): torch
   operators (``attention_torch``) against the fused numba kernels (``attention``), forward without gradients,
@@ -101,6 +101,8 @@ def main() -> None:
     p.add_argument("--against", default=BEFORE, help=f"git revision to compare the round with (default {BEFORE})")
     p.add_argument("--rounds", type=int, default=40)
     p.add_argument("--buffer-size", type=int, default=1_000_000)
+    p.add_argument("--out", default="maac_update_parts.md", help="results file name in benchmarks/results/ (another "
+                   "name keeps the committed comparison when measuring a later change)")
     args = p.parse_args()
     load = load_average()
     att = attention_rows()
@@ -112,7 +114,8 @@ def main() -> None:
             rounds["after"].append(fresh_round(ROOT, True, args.buffer_size, args.rounds))
     rev = head()
     lines = ["# MAAC update round: the speed work, part by part", "",
-             f"`python benchmarks/maac_update_parts.py --against {args.against}` at {rev} on {cpu_name()}, 2 torch "
+             f"`python benchmarks/maac_update_parts.py --against {args.against}"
+             f"{'' if args.out == 'maac_update_parts.md' else ' --out ' + args.out}` at {rev} on {cpu_name()}, 2 torch "
              f"threads; load average before the run {load}.", "",
              "The critic's attention core alone (6 agents, batch 1024, 4 heads of 32), median of 30 calls:", "",
              "| core | forward, no gradients (ms) | forward and backward (ms) |", "|---|---:|---:|"]
@@ -132,7 +135,7 @@ def main() -> None:
     change = 100 * (after / before - 1)
     lines += ["", f"Mean of the medians: {before:.1f} ms before, {after:.1f} ms after ({change:+.0f} %)."]
     RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "maac_update_parts.md").write_text("\n".join(lines) + "\n")
+    (RESULTS / args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
