@@ -29,28 +29,6 @@ BN_EPS = 1e-5  # nn.BatchNorm1d default
 BN_MOMENTUM = 0.1  # nn.BatchNorm1d default
 
 
-NARROW = 16  # outputs up to this wide (the Q and logit heads' 5 actions) multiply through _NarrowBmm
-
-
-class _NarrowBmm(th.autograd.Function):
-    """``x (N, B, K) @ w (N, K, O)`` for a narrow ``O``, computed in the transposed layout: ``bmm`` with 5 output
-    columns runs about 3x slower on this CPU's float32 kernels than ``w^T (N, O, K) @ x^T (N, K, B)``, and its weight
-    gradient ``x^T g`` about 5x slower than ``(g^T x)^T`` (the same sums, in another order: float32 round-off)."""
-
-    @staticmethod
-    def forward(ctx, x: th.Tensor, w: th.Tensor) -> th.Tensor:
-        ctx.save_for_backward(x, w)
-        # a new tensor even where the transpose is already contiguous (one row): callers add the bias in place
-        return th.bmm(w.transpose(1, 2), x.transpose(1, 2)).transpose(1, 2).clone(memory_format=th.contiguous_format)
-
-    @staticmethod
-    def backward(ctx, grad: th.Tensor) -> tuple[th.Tensor | None, th.Tensor | None]:
-        x, w = ctx.saved_tensors
-        grad_x = th.bmm(grad, w.transpose(1, 2)) if ctx.needs_input_grad[0] else None
-        grad_w = th.bmm(grad.transpose(1, 2), x).transpose(1, 2).contiguous() if ctx.needs_input_grad[1] else None
-        return grad_x, grad_w
-
-
 class AgentLinear(nn.Module):
     """N independent ``nn.Linear(in_features, out_features)`` layers, one per agent, applied in one call.
 
@@ -66,9 +44,10 @@ class AgentLinear(nn.Module):
 
     def forward(self, x: th.Tensor) -> th.Tensor:
         """``x`` (N, B, in) -> (N, B, out)."""
-        y = _NarrowBmm.apply(x, self.weight) if self.weight.shape[2] <= NARROW else th.bmm(x, self.weight)
+        if self.bias is None:
+            return th.bmm(x, self.weight)
         # bmm then an in-place broadcast add: baddbmm first copies the expanded bias into its output, slower
-        return y if self.bias is None else y.add_(self.bias)
+        return th.bmm(x, self.weight).add_(self.bias)
 
 
 class BatchMoments(NamedTuple):

@@ -92,29 +92,3 @@ def test_maac_batched_actor_matches_loop_policies():
     logits = actor(obs[:, :5])
     for i, lp in enumerate(loops):  # eval mode: running statistics
         th.testing.assert_close(logits[i], lp(obs[i, :5]))
-
-
-@pytest.mark.parametrize("rows", [1, 12, 300])
-def test_narrow_heads_multiply_as_bmm(rows):
-    """The Q and logit heads (5 outputs) multiply in the transposed layout (policies._NarrowBmm): the same product
-    and gradients as ``torch.bmm`` to float64 round-off, a fresh output the bias is added to in place even for one
-    row (where the transposed result is already contiguous), and torch's numerical gradient check."""
-    from maac_sb3.maac.policies import AgentLinear, _NarrowBmm
-
-    g = th.Generator().manual_seed(rows)
-    x = th.randn(6, rows, 128, dtype=th.float64, generator=g, requires_grad=True)
-    w = th.randn(6, 128, 5, dtype=th.float64, generator=g, requires_grad=True)
-    grad = th.randn(6, rows, 5, dtype=th.float64, generator=g)
-    ours = _NarrowBmm.apply(x, w)
-    assert ours.is_contiguous() and ours.shape == (6, rows, 5)
-    ours.add_(1.0).backward(grad)
-    x2, w2 = x.detach().clone().requires_grad_(), w.detach().clone().requires_grad_()
-    th.bmm(x2, w2).add_(1.0).backward(grad)
-    th.testing.assert_close(ours, th.bmm(x2, w2).add_(1.0).detach())
-    th.testing.assert_close(x.grad, x2.grad)
-    th.testing.assert_close(w.grad, w2.grad)
-    head = AgentLinear(6, 128, 5).double()
-    th.testing.assert_close(head(x2), th.bmm(x2, head.weight) + head.bias)
-    small = (th.randn(2, min(rows, 7), 4, dtype=th.float64, generator=g, requires_grad=True),
-             th.randn(2, 4, 3, dtype=th.float64, generator=g, requires_grad=True))
-    assert th.autograd.gradcheck(_NarrowBmm.apply, small)
