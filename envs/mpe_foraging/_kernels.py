@@ -50,10 +50,10 @@ PLAN_MOVES_PER_STEP = 100_000  # a guard: no step consumes more search-plan move
 
 _OPTS = dict(fastmath=True, cache=True, nogil=True)  # the compiled kernels' numba options
 # The chunk functions hold no prange, so they never start threads, but numba's parallel pipeline compiles them to
-# faster code: 13-16 % more env-steps/s for the serial build than the same source compiled plainly, and the
-# parallel build as fast as when its prange loop held the whole body (one 2-core AMD EPYC, alternating
-# processes, 2026-12-22). numba warns that such a function has nothing to parallelise; that one warning, for
-# this file only, is expected (pytest, which resets warning filters per test, takes it from tests/conftest.py).
+# faster code than the plain one: neither build lost speed against the whole body compiled into each build
+# (benchmarks/world_builds.py, results/world_builds.md). numba warns that such a function has nothing to
+# parallelise; that one warning, for this file only, is expected (pytest, which resets warning filters per test,
+# takes it from tests/conftest.py).
 _CHUNK_OPTS = dict(_OPTS, parallel=True)
 NOTHING_TO_PARALLELISE = (r"(?s)\s*The keyword argument 'parallel=True' was specified but no transformation"
                           r".*mpe_foraging.?_kernels\.py")
