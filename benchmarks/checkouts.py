@@ -41,8 +41,3 @@ def run_in(root: Path, code: str, *args: str, env: dict[str, str] | None = None)
     return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, check=True, cwd=root,
                           env=full).stdout
 
-
-def head(short: bool = True) -> str:
-    """This checkout's git HEAD (abbreviated unless ``short`` is False)."""
-    return subprocess.run(["git", "-C", str(ROOT), "rev-parse", *(["--short"] if short else []), "HEAD"],
-                          capture_output=True, text=True).stdout.strip()

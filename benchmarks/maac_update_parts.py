@@ -21,8 +21,8 @@ import statistics
 import time
 from pathlib import Path
 
-from benchmarks.checkouts import ROOT, head, run_in, worktree
-from maac_sb3.common.machine import cpu_name, load_average
+from benchmarks.checkouts import ROOT, run_in, worktree
+from maac_sb3.common.machine import code_version, cpu_name, load_average
 
 RESULTS = ROOT / "benchmarks" / "results"
 BEFORE = "9a17cce"  # the last commit before the fused attention core and keep_freed_memory
@@ -112,7 +112,7 @@ def main() -> None:
         for _ in range(2):
             rounds["before"].append(fresh_round(old, True, args.buffer_size, args.rounds))
             rounds["after"].append(fresh_round(ROOT, True, args.buffer_size, args.rounds))
-    rev = head()
+    rev = code_version()["commit"][:7]  # this checkout's HEAD, as every run's manifest records it
     lines = ["# MAAC update round: the speed work, part by part", "",
              f"`python benchmarks/maac_update_parts.py --against {args.against}"
              f"{'' if args.out == 'maac_update_parts.md' else ' --out ' + args.out}` at {rev} on {cpu_name()}, 2 torch "

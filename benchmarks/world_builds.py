@@ -22,8 +22,8 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from benchmarks.checkouts import ROOT, head, run_in, worktree
-from maac_sb3.common.machine import load_average, machine_line
+from benchmarks.checkouts import ROOT, run_in, worktree
+from maac_sb3.common.machine import code_version, load_average, machine_line
 
 RESULTS = ROOT / "benchmarks" / "results"
 BEFORE = "d0491dc"  # the last commit with the whole step body inside each build's prange loop
@@ -93,7 +93,7 @@ def main() -> None:
     p.add_argument("--pairs", type=int, default=2, help="alternating before-and-after pairs of processes")
     args = p.parse_args()
     load = load_average()
-    rev = head()
+    rev = code_version()["commit"][:7]  # this checkout's HEAD, as every run's manifest records it
     rows: dict[str, list[tuple[list[float], list[float]]]] = {"before": [], "after": []}
     with worktree(args.against) as old:
         for _ in range(args.pairs):

@@ -468,6 +468,16 @@ def _observe_world(p, n_obs_res, n_obs_blk, w, pos, vel, held, res, blocks, site
             obs[w, i, o_plan + 1] = plan[w, i, 1] - py
 
 
+@njit(inline="always")
+def _scratch(N, M, n_obs_res, n_obs_blk):
+    """A chunk's scratch arrays for the distances, candidates and observation of one world at a time: top-k
+    distances and indices, agent-resource squared distances, candidate lists and counts, shared distances, and
+    agent-agent squared distances."""
+    k = max(n_obs_res, n_obs_blk, 1)
+    return (np.empty(k, np.float32), np.empty(k, np.int64), np.empty((N, M), np.float32),
+            np.empty((N, M), np.int32), np.empty(N, np.int64), np.empty(M, np.float32), np.empty((N, N), np.float32))
+
+
 @njit(**_CHUNK_OPTS)
 def _observe_chunk(c, p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site, visited, reports, plan, counters,
                    obs, dmin):
@@ -477,13 +487,7 @@ def _observe_chunk(c, p, n_obs_res, n_obs_blk, pos, vel, held, res, blocks, site
     M = res.shape[2]
     s2 = p[P_SENSE] * p[P_SENSE]
     share = p[P_SHARE] > _HALF
-    tk_d = np.empty(max(n_obs_res, n_obs_blk, 1), np.float32)
-    tk_i = np.empty(max(n_obs_res, n_obs_blk, 1), np.int64)
-    d2 = np.empty((N, M), np.float32)
-    cand = np.empty((N, M), np.int32)
-    ncand = np.empty(N, np.int64)
-    dsh = np.empty(M, np.float32)
-    dag = np.empty((N, N), np.float32)
+    tk_d, tk_i, d2, cand, ncand, dsh, dag = _scratch(N, M, n_obs_res, n_obs_blk)
     best = np.empty(N, np.float32)
     for w in range(c * CHUNK, min(B, (c + 1) * CHUNK)):
         _distances(pos, res, w, d2, best)
@@ -545,13 +549,7 @@ def _step_chunk(c, p, n_obs_res, n_obs_blk, use_velocity, act_d, act_v, pos, vel
     overl = np.empty(N, np.float32)
     plan_gain = np.empty(N, np.float32)
     dmin = np.empty(N, np.float32)
-    tk_d = np.empty(max(n_obs_res, n_obs_blk, 1), np.float32)
-    tk_i = np.empty(max(n_obs_res, n_obs_blk, 1), np.int64)
-    d2 = np.empty((N, M), np.float32)
-    cand = np.empty((N, M), np.int32)
-    ncand = np.empty(N, np.int64)
-    dsh = np.empty(M, np.float32)
-    dag = np.empty((N, N), np.float32)
+    tk_d, tk_i, d2, cand, ncand, dsh, dag = _scratch(N, M, n_obs_res, n_obs_blk)
     for w in range(c * CHUNK, min(B, (c + 1) * CHUNK)):
         # ---- forces: action + soft contacts on the pre-move positions (MPE) ----
         for i in range(N):
