@@ -18,8 +18,8 @@ $(STAMP): pyproject.toml
 run: $(STAMP)            ## the main job
 	$(BIN)/python -m maac_sb3.quickstart --env ForagingSemiClustered-v0 --folder demo-logs
 
-test: $(STAMP)           ## the whole test suite
-	$(BIN)/python -m pytest -q
+test: $(STAMP)           ## the whole test suite, one pytest-xdist worker per core (tests/conftest.py shares the threads)
+	$(BIN)/python -m pytest -q -n auto --dist worksteal
 
 bench: $(STAMP)          ## throughput beside mpe2 and VMAS (installs the optional peers)
 	$(BIN)/python -m pip install --quiet -e ".[bench]"

@@ -1,6 +1,15 @@
 """Suite-wide pytest settings."""
 
-from mpe_foraging import _kernels
+import os
+
+# Under pytest-xdist (make test: one worker per core) each worker gets its share of the cores for torch's threads,
+# and the CLIs it starts inherit it. Set before anything imports torch: torch reads OMP_NUM_THREADS when it loads.
+# Two workers of 2 threads each on 2 cores wait on each other's threads; the suite ran slower than on one process.
+_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+if _WORKERS > 1:
+    os.environ.setdefault("OMP_NUM_THREADS", str(max(1, len(os.sched_getaffinity(0)) // _WORKERS)))
+
+from mpe_foraging import _kernels  # noqa: E402  (after the thread setting)
 
 
 def pytest_configure(config):

@@ -6,10 +6,15 @@ from maac_sb3.common.perf import flush_denormals
 
 
 def test_maac_flush_denormals_in_every_thread():
-    assert flush_denormals()
-    a = th.ones(4096, 256)
-    w = th.full((256, 256), 1e-39)  # denormal: with DAZ in every thread the product is exactly 0
-    assert th.count_nonzero(a @ w) == 0
+    threads = th.get_num_threads()
+    th.set_num_threads(2)  # a pool of several threads, also where the suite gives each xdist worker one
+    try:
+        assert flush_denormals()
+        a = th.ones(4096, 256)
+        w = th.full((256, 256), 1e-39)  # denormal: with DAZ in every thread the product is exactly 0
+        assert th.count_nonzero(a @ w) == 0
+    finally:
+        th.set_num_threads(threads)
 
 
 def test_maac_keep_freed_memory_stops_page_faults_on_reused_activations():
