@@ -3,11 +3,13 @@
 import os
 
 # Under pytest-xdist (make test: one worker per core) each worker gets its share of the cores for torch's threads,
-# and the CLIs it starts inherit it. Set before anything imports torch: torch reads OMP_NUM_THREADS when it loads.
-# Two workers of 2 threads each on 2 cores wait on each other's threads; the suite ran slower than on one process.
+# and the CLIs it starts inherit it. Set before anything imports torch, which reads both when it loads (MKL's own
+# count too: with OMP_NUM_THREADS alone the workers still spent more CPU time for the same tests). Two workers of
+# 2 threads each on 2 cores wait on each other's threads; the suite ran slower than on one process.
 _WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
 if _WORKERS > 1:
-    os.environ.setdefault("OMP_NUM_THREADS", str(max(1, len(os.sched_getaffinity(0)) // _WORKERS)))
+    for _name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_name, str(max(1, len(os.sched_getaffinity(0)) // _WORKERS)))
 
 from mpe_foraging import _kernels  # noqa: E402  (after the thread setting)
 
