@@ -386,23 +386,41 @@ def publish(run: Run) -> None:
 
     folder = run_dir(run)
     MODELS.mkdir(parents=True, exist_ok=True)
+    env_kwargs = trained_env_kwargs(str(folder), run.env)
+    if run.algo == "maac":  # first: it stops on a folder that is another run than the committed trace
+        write_snapshots(run, test_world_kwargs(env_kwargs))
     shutil.copyfile(folder / f"{run.env}.zip", model_path(run.name))
     manifest = json.loads((folder / "manifest.json").read_text()) if (folder / "manifest.json").exists() else {}
-    env_kwargs = trained_env_kwargs(str(folder), run.env)
     record = {"run": run.__dict__, "env_kwargs": env_kwargs, "manifest": manifest,
               "learning_curve": learning_curve(run)}
     if run.algo == "maac":
         record["validation"] = validation_rows(folder)
-        write_snapshots(run, test_world_kwargs(env_kwargs))
     (MODELS / f"{run.name}.json").write_text(json.dumps(record, indent=1))
     (MODELS / run.name / "progress.json").unlink(missing_ok=True)  # published: the record above replaces it
 
 
 def write_snapshots(run: Run, test_world: dict) -> None:
-    """A policy snapshot of each of the run's 100k checkpoints not yet committed (models/<name>/<transitions>.pt)."""
+    """A policy snapshot of each of the run's 100k checkpoints not yet committed (models/<name>/<transitions>.pt).
+
+    Where a mark's snapshot is committed already, the checkpoint must hold the same actors bit for bit. A run trained
+    again from 0 after its folder was lost continues the committed trace only if it is the same run; on a machine
+    whose kernels round differently it is another run, and this stops before the trace mixes the two."""
+    import tempfile
+
+    from maac_sb3.maac.snapshot import actor_difference
+
     for mark, checkpoint in checkpoint_marks(run).items():
-        if not snapshot_path(run.name, mark).exists():
-            write_snapshot(run, mark, checkpoint, snapshot_path(run.name, mark), test_world)
+        path = snapshot_path(run.name, mark)
+        if not path.exists():
+            write_snapshot(run, mark, checkpoint, path, test_world)
+            continue
+        with tempfile.TemporaryDirectory() as tmp:
+            write_snapshot(run, mark, checkpoint, Path(tmp) / path.name, test_world)
+            difference = actor_difference(str(path), str(Path(tmp) / path.name))
+        if difference != 0.0:
+            raise SystemExit(f"{run.name}: the checkpoint {_shown(checkpoint)} is another run than the committed "
+                             f"snapshot {_shown(path)} (actor weights differ by up to {difference:.3g}); retire the "
+                             f"committed trace (git rm -r {_shown(path.parent)}) or train this seed under a new name")
 
 
 def write_progress(run: Run) -> Path:

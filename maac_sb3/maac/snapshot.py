@@ -55,6 +55,15 @@ class PolicySnapshot:
         return (actions if vectorized else actions[0]), state
 
 
+def actor_difference(path_a: str, path_b: str) -> float:
+    """The largest absolute difference between two snapshots' actor tensors: 0.0 when they hold the same actors bit
+    for bit, inf when their tensors differ in name or shape. Their records (wall time, segments) are not compared."""
+    a, b = (th.load(p, map_location="cpu", weights_only=True)["actor"] for p in (path_a, path_b))
+    if a.keys() != b.keys() or any(a[k].shape != b[k].shape for k in a):
+        return float("inf")
+    return max((float((a[k].double() - b[k].double()).abs().max()) for k in a if a[k].numel()), default=0.0)
+
+
 def load_policy_snapshot(path: str) -> PolicySnapshot:
     data = th.load(path, map_location="cpu", weights_only=True)
     meta = json.loads(data["meta"])

@@ -186,6 +186,13 @@ def test_publish_snapshots_every_checkpoint_and_keeps_the_validation_scores(tmp_
     progress = json.loads(C.write_progress(run).read_text())
     assert progress["in_progress"] and progress["validation"][0]["collected"] == 12.0
     assert (tmp_path / "models" / "maac_semi_s1" / "100000.pt").exists() and not C.available(run.name)
+    committed = (tmp_path / "models" / "maac_semi_s1" / "100000.pt").read_bytes()
+    # the folder lost and the seed trained again elsewhere: another run, which must not extend the committed trace
+    small_model(seed=2).save(folder / "rl_model_99996_steps.zip")
+    with pytest.raises(SystemExit, match="another run than the committed snapshot"):
+        C.write_progress(run)
+    assert (tmp_path / "models" / "maac_semi_s1" / "100000.pt").read_bytes() == committed
+    model.save(folder / "rl_model_99996_steps.zip")  # the same run again: it goes on
     model.save(folder / "rl_model_199992_steps.zip")
     model.save(folder / f"{run.env}.zip")
     (folder / "validation.csv").write_text("timesteps,collected,collected_ci95,best,seconds\n"
