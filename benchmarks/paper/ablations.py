@@ -429,8 +429,8 @@ def snapshot(name: str, marks: set[int]) -> None:
             old.unlink()
     for mark in marks:
         path = folder / f"{name}_{mark}.pt"
-        if mark in found and not path.exists():
-            C.write_snapshot(run, mark, found[mark], path, test_world(run))
+        if mark in found:
+            C.snapshot_checkpoint(run, mark, found[mark], path, test_world(run))
 
 
 SIGNALS = ("foraging/collected", "foraging/agent_collisions", "train/critic_loss", "train/q_mean", "train/policy_loss",

@@ -399,28 +399,32 @@ def publish(run: Run) -> None:
     (MODELS / run.name / "progress.json").unlink(missing_ok=True)  # published: the record above replaces it
 
 
-def write_snapshots(run: Run, test_world: dict) -> None:
-    """A policy snapshot of each of the run's 100k checkpoints not yet committed (models/<name>/<transitions>.pt).
-
-    Where a mark's snapshot is committed already, the checkpoint must hold the same actors bit for bit. A run trained
-    again from 0 after its folder was lost continues the committed trace only if it is the same run; on a machine
-    whose kernels round differently it is another run, and this stops before the trace mixes the two."""
+def snapshot_checkpoint(run: Run, mark: int, checkpoint: Path, path: Path, test_world: dict) -> None:
+    """``write_snapshot`` where ``path`` is not committed yet; where it is, the checkpoint must hold its actors bit
+    for bit. A run trained again from 0 after its folder was lost continues the committed trace only if it is the
+    same run; on a machine whose kernels round differently it is another run, and this stops before the trace mixes
+    the two."""
     import tempfile
 
     from maac_sb3.maac.snapshot import actor_difference
 
+    if not path.exists():
+        write_snapshot(run, mark, checkpoint, path, test_world)
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        write_snapshot(run, mark, checkpoint, Path(tmp) / path.name, test_world)
+        difference = actor_difference(str(path), str(Path(tmp) / path.name))
+    if difference != 0.0:
+        raise SystemExit(f"{run.name}: the checkpoint {_shown(checkpoint)} is another run than the committed snapshot "
+                         f"{_shown(path)} (actor weights differ by up to {difference:.3g}); retire the committed "
+                         f"trace (git rm it) or train this seed under a new name")
+
+
+def write_snapshots(run: Run, test_world: dict) -> None:
+    """A policy snapshot of each of the run's 100k checkpoints (models/<name>/<transitions>.pt), each one already
+    committed checked against its checkpoint (``snapshot_checkpoint``)."""
     for mark, checkpoint in checkpoint_marks(run).items():
-        path = snapshot_path(run.name, mark)
-        if not path.exists():
-            write_snapshot(run, mark, checkpoint, path, test_world)
-            continue
-        with tempfile.TemporaryDirectory() as tmp:
-            write_snapshot(run, mark, checkpoint, Path(tmp) / path.name, test_world)
-            difference = actor_difference(str(path), str(Path(tmp) / path.name))
-        if difference != 0.0:
-            raise SystemExit(f"{run.name}: the checkpoint {_shown(checkpoint)} is another run than the committed "
-                             f"snapshot {_shown(path)} (actor weights differ by up to {difference:.3g}); retire the "
-                             f"committed trace (git rm -r {_shown(path.parent)}) or train this seed under a new name")
+        snapshot_checkpoint(run, mark, checkpoint, snapshot_path(run.name, mark), test_world)
 
 
 def write_progress(run: Run) -> Path:
