@@ -35,6 +35,10 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
     python benchmarks/paper/ablations.py --train n48_buffer_1_5M --skip-evaluation  # on from n48's 1M (start)
     for n in n48_s3 n48_buffer_1_5M_s3 n48_buffer_1M_s3; do  # the buffer test again, on seed 3, with its pair
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
+    # the normaliser test: maac_semi_s5's first 1M as a grid row, then both go on from its 1M checkpoint
+    python benchmarks/paper/ablations.py --train n48_s5 --skip-evaluation
+    python benchmarks/paper/reproduce.py --start-from maac_semi_s5=n48_s5 --retrain maac_semi_s5 --train-only
+    python benchmarks/paper/ablations.py --train n48_stats_all_s5 --skip-evaluation
     python benchmarks/paper/ablations.py --grid-only
 
 A row with ``start`` goes on from that row's finished run (common.start_from: its folder is copied, the row's
@@ -53,6 +57,7 @@ far; n48 also seed 3); the table adds each group's mean over its seeds, with a 9
 from __future__ import annotations
 
 import argparse
+import json
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -250,6 +255,19 @@ ABLATIONS["n48_buffer_1M_s3"] = replace(grid(
     "the grid's lead (n48) from its 1M checkpoint on to 1.2M with the paper's 1M buffer, which overwrites from 1M (a "
     "paper-preset run's first 1.2M transitions); training seed 3 (from n48_s3; beside n48_buffer_1_5M_s3)",
     "n_resources:48", params=()), seed=3, budget=SEED3_BUDGET, start="n48_s3")
+
+# What turns the preset down once the 1M buffer overwrites (docs/results.md §3): the reward normaliser, whose mean
+# moves 2.5x as fast as with a buffer that keeps everything, or the transitions the critic loses. The normaliser's
+# side alone: the paper's 1M buffer with reward statistics over every transition ever stored. It goes on from the
+# first 1M of training seed 5 (n48_s5), from which maac_semi_s5 goes on too (reproduce.py --start-from
+# maac_semi_s5=n48_s5), so its pair is that paper run's own 1.1M and 1.2M and the test costs 200k transitions.
+ABLATIONS["n48_s5"] = replace(ABLATIONS["n48"], note=f"{ABLATIONS['n48'].note}; training seed 5 (maac_semi_s5's "
+                              "first 1M)", seed=5)
+ABLATIONS["n48_stats_all_s5"] = replace(grid(
+    "the grid's lead (n48) from its 1M checkpoint on to 1.2M with the paper's 1M buffer, its rewards standardised by "
+    "every transition ever stored instead of the stored ones (MAAC's replay_buffer_kwargs reward_stats_over 'all'); "
+    "training seed 5 (from n48_s5; beside maac_semi_s5, which goes on from the same checkpoint)", "n_resources:48",
+    params=("replay_buffer_kwargs:{'reward_stats_over':'all'}",)), seed=5, budget=SEED3_BUDGET, start="n48_s5")
 
 _ORDER = list(ABLATIONS)
 assert all(a.start is None or _ORDER.index(a.start) < _ORDER.index(n) for n, a in ABLATIONS.items()), \
@@ -486,19 +504,25 @@ def seeds_table(by_run: dict[str, list[dict]]) -> list[str]:
 
 # a row that goes on from another's checkpoint, beside the paper run that goes on from the same one (start_from)
 # (a paper run, from its committed validation scores and policy snapshots, or another grid row)
-PAIRED = {"n48_buffer_1_5M": "maac_semi", "n48_buffer_1_5M_s3": "n48_buffer_1M_s3"}
+PAIRED = {"n48_buffer_1_5M": "maac_semi", "n48_buffer_1_5M_s3": "n48_buffer_1M_s3", "n48_stats_all_s5": "maac_semi_s5"}
 
 
 def partner_cells(partner: str, marks: list[int], by_run: dict[str, list[dict]], episodes: int
                   ) -> dict[int, tuple[str, str, str]]:
     """A PAIRED row's partner at ``marks``: (validation, argmax, sampled) cells. A grid row's come from its table
-    rows; a paper run's from its committed validation scores and policy snapshots (none if it is not published)."""
+    rows; a paper run's from its committed validation scores and policy snapshots: its record once published, its
+    trace while it trains (models/<run>/progress.json, ``reproduce.py --progress``); none without either."""
     if partner in ABLATIONS:
         return {int(r["transitions"]): (cell(r, "validation"), cell(r, "argmax_at_1000"), cell(r, "sampled_at_1000"))
                 for r in by_run.get(partner, [])}
-    if not C.available(partner):
+    trace = C.progress_path(partner)
+    if C.available(partner):
+        validation = C.record(partner).get("validation") or []
+    elif trace.exists():
+        validation = json.loads(trace.read_text()).get("validation") or []
+    else:
         return {}
-    val = {int(r["transitions"]): r for r in C.record(partner).get("validation") or []}
+    val = {int(r["transitions"]): r for r in validation}
     cells = {}
     for mark in marks:
         theirs = {}

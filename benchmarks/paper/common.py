@@ -396,7 +396,7 @@ def publish(run: Run) -> None:
     if run.algo == "maac":
         record["validation"] = validation_rows(folder)
     (MODELS / f"{run.name}.json").write_text(json.dumps(record, indent=1))
-    (MODELS / run.name / "progress.json").unlink(missing_ok=True)  # published: the record above replaces it
+    progress_path(run.name).unlink(missing_ok=True)  # published: the record above replaces it
 
 
 def snapshot_checkpoint(run: Run, mark: int, checkpoint: Path, path: Path, test_world: dict) -> None:
@@ -427,6 +427,11 @@ def write_snapshots(run: Run, test_world: dict) -> None:
         snapshot_checkpoint(run, mark, checkpoint, snapshot_path(run.name, mark), test_world)
 
 
+def progress_path(name: str) -> Path:
+    """Where a MAAC run still training keeps its committed trace's record (``write_progress``)."""
+    return MODELS / base_name(name) / "progress.json"
+
+
 def write_progress(run: Run) -> Path:
     """The committed trace of a MAAC run still training (one that outlives its run folder): a policy snapshot of every
     100k checkpoint so far (models/<name>/<transitions>.pt, which ``publish`` keeps) and models/<name>/progress.json
@@ -439,7 +444,7 @@ def write_progress(run: Run) -> Path:
         raise SystemExit(f"{run.name}: no MAAC run folder at {_shown(folder)}")
     write_snapshots(run, test_world_kwargs(trained_env_kwargs(str(folder), run.env)))
     manifest = json.loads((folder / "manifest.json").read_text()) if (folder / "manifest.json").exists() else {}
-    path = MODELS / base_name(run.name) / "progress.json"
+    path = progress_path(run.name)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"run": run.__dict__, "in_progress": True, "validation": validation_rows(folder),
                                 "manifest": manifest}, indent=1))

@@ -3,7 +3,8 @@
 The reference standardises each agent's rewards with the mean and standard deviation of that agent's whole
 filled buffer on every sample (docs/reference.md §1.6). Recomputing them costs O(capacity) per sample
 (15 ms at 1M entries); this buffer keeps float64 running sums of r and r^2 per agent, updated as rows are
-written and overwritten, so the same statistics cost O(n_agents) per sample.
+written and overwritten, so the same statistics cost O(n_agents) per sample. ``reward_stats_over="all"`` (beyond
+the reference, an ablation) keeps overwritten rows in the sums: the statistics of every transition ever stored.
 
 ``optimize_memory_usage=True`` stores each observation once, as SB3's flag does (the next observation of a
 transition is the observation of the env's next row), which halves the buffer. Unlike SB3's, it keeps time
@@ -38,11 +39,15 @@ class MAACReplayBuffer(ReplayBuffer):
     """``ReplayBuffer`` that also stores ``infos[i]["agent_rewards"]`` (n_agents,) for every transition.
 
     Arguments as ``ReplayBuffer``; ``buffer_size`` counts transitions over all envs, as in SB3.
+    ``reward_stats_over``: what :meth:`reward_statistics` describes: ``"buffer"`` (the reference's), the stored
+    transitions; ``"all"``, every transition ever stored, those overwritten included.
     """
+
+    REWARD_STATS_OVER = ("buffer", "all")
 
     def __init__(self, buffer_size: int, observation_space: spaces.Box, action_space: spaces.MultiDiscrete,
                  device: th.device | str = "auto", n_envs: int = 1, optimize_memory_usage: bool = False,
-                 handle_timeout_termination: bool = True):
+                 handle_timeout_termination: bool = True, reward_stats_over: str = "buffer"):
         # SB3 refuses optimize_memory_usage with handle_timeout_termination (its issue #934: an episode's final
         # observation is overwritten by the next episode's first); this buffer keeps those finals aside instead
         super().__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs,
@@ -54,10 +59,27 @@ class MAACReplayBuffer(ReplayBuffer):
         self.agent_rewards = np.zeros((self.buffer_size, self.n_envs, self.n_agents), dtype=np.float32)
         self._reward_sum = np.zeros(self.n_agents, dtype=np.float64)
         self._reward_sq_sum = np.zeros(self.n_agents, dtype=np.float64)
+        self._rows_added = 0  # rows ever written (each n_envs transitions): the count of the "all" statistics
+        self.set_reward_stats_over(reward_stats_over)
+
+    def set_reward_stats_over(self, over: str) -> None:
+        """Switch what the reward statistics describe (a loaded buffer takes its model's setting). Switched to
+        ``"all"``, they go on from the transitions stored at that point; back to ``"buffer"``, they are summed
+        again over the stored ones."""
+        if over not in self.REWARD_STATS_OVER:
+            choices = ", ".join(map(repr, self.REWARD_STATS_OVER))
+            raise ValueError(f"reward_stats_over={over!r}: must be one of {choices}")
+        was = getattr(self, "reward_stats_over", "buffer")
+        if over == "all" and was == "buffer":
+            self._rows_added = self.size()
+        elif over == "buffer" and was == "all":
+            rows = self.agent_rewards[: self.size()].astype(np.float64).reshape(-1, self.n_agents)
+            self._reward_sum, self._reward_sq_sum = rows.sum(0), np.square(rows).sum(0)
+        self.reward_stats_over = over
 
     def add(self, obs, next_obs, action, reward, done, infos) -> None:
         rows = agent_rewards_from_infos(infos, self.n_agents)
-        if self.full:  # the row at pos is about to be overwritten: take it out of the sums
+        if self.full and self.reward_stats_over == "buffer":  # the row at pos is overwritten: out of the sums
             old = self.agent_rewards[self.pos].astype(np.float64)
             self._reward_sum -= old.sum(0)
             self._reward_sq_sum -= np.square(old).sum(0)
@@ -65,6 +87,7 @@ class MAACReplayBuffer(ReplayBuffer):
         rows64 = rows.astype(np.float64)
         self._reward_sum += rows64.sum(0)
         self._reward_sq_sum += np.square(rows64).sum(0)
+        self._rows_added += 1
         if self.optimize_memory_usage:
             row = self.pos
             if self.pos > 0 or self.full:
@@ -107,6 +130,8 @@ class MAACReplayBuffer(ReplayBuffer):
 
     def __setstate__(self, state: dict) -> None:
         state.setdefault("final_observations", {})  # a buffer pickled before they were kept
+        state.setdefault("reward_stats_over", "buffer")  # ... or before the option
+        state.setdefault("_rows_added", state["buffer_size"] if state["full"] else state["pos"])
         shapes = state.pop("_capacity_rows", {})
         for k, shape in shapes.items():
             filled = state[k]
@@ -142,8 +167,10 @@ class MAACReplayBuffer(ReplayBuffer):
 
     def reward_statistics(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-agent mean and (population) standard deviation of every stored agent reward, as
-        ``np.mean`` / ``np.std`` over the filled buffer would give them."""
-        count = max(self.n_transitions(), 1)
+        ``np.mean`` / ``np.std`` over the filled buffer would give them (with ``reward_stats_over="all"``: over
+        every agent reward ever stored)."""
+        rows = self._rows_added if self.reward_stats_over == "all" else self.size()
+        count = max(rows * self.n_envs, 1)
         mean = self._reward_sum / count
         var = np.maximum(self._reward_sq_sum / count - mean**2, 0.0)
         return mean, np.sqrt(var)

@@ -102,7 +102,8 @@ class MAAC(OffPolicyAlgorithm):
     :param flush_denormals: treat floats below 1.2e-38 as zero in every torch thread while updating (on by
         default; see maac_sb3/common/perf.py: without it the critic's decaying weights slow rounds ~8x)
     :param replay_buffer_class: default :class:`MAACReplayBuffer` (it must store ``agent_rewards``)
-    :param replay_buffer_kwargs: its extra arguments
+    :param replay_buffer_kwargs: its extra arguments (``reward_stats_over='all'``: standardise rewards by every
+        transition ever stored, not only the stored ones; an ablation, docs/results.md §3)
     :param optimize_memory_usage: SB3's memory-saving buffer layout
     :param policy_kwargs: :class:`MAACPolicy` arguments (hidden sizes, heads, critic weight decay ...)
     :param stats_window_size: SB3 logging window
@@ -518,8 +519,12 @@ class MAAC(OffPolicyAlgorithm):
     def load_replay_buffer(self, path, truncate_last_traj: bool = True) -> None:
         """As SB3's; a buffer smaller than this model's ``buffer_size`` (a run resumed with a larger one) grows to
         it, keeping every stored transition (:meth:`MAACReplayBuffer.grow`). SB3 would keep the loaded capacity
-        and start overwriting where the old run would have."""
+        and start overwriting where the old run would have. A ``reward_stats_over`` in this model's
+        ``replay_buffer_kwargs`` is applied to the loaded buffer the same way."""
         super().load_replay_buffer(path, truncate_last_traj)
+        over = (self.replay_buffer_kwargs or {}).get("reward_stats_over")
+        if over is not None:  # the run's setting, as for buffer_size: a resumed ablation may change it
+            self.replay_buffer.set_reward_stats_over(over)
         before = self.replay_buffer.buffer_size * self.replay_buffer.n_envs
         if self.replay_buffer.grow(self.buffer_size) and self.verbose:
             print(f"Replay buffer grown from {before} to {self.buffer_size} transitions (this model's buffer_size)")

@@ -346,6 +346,28 @@ def test_a_run_starts_from_another_with_the_hyperparameters_its_params_change(tm
         C.start_from(other, source)
 
 
+def test_the_normaliser_row_and_maac_semi_s5_go_on_from_one_checkpoint(tmp_path):
+    """n48_stats_all_s5 goes on from n48_s5 with MAAC's replay_buffer_kwargs changed (a dict, written into the
+    copied config.yml as one), beside maac_semi_s5, which may start from the same finished n48_s5."""
+    import dataclasses
+
+    import yaml
+
+    from benchmarks.paper import ablations as A
+
+    assert A.ABLATIONS["n48_stats_all_s5"].start == "n48_s5" and A.PAIRED["n48_stats_all_s5"] == "maac_semi_s5"
+    source = _finished_source(tmp_path, seed=5)
+    row = dataclasses.replace(A.ablation_run("n48_stats_all_s5"), folder=str(tmp_path / "row"))
+    C.start_from(row, source)
+    with open(C.run_dir(row) / row.env / "config.yml") as f:
+        config = dict(yaml.load(f, Loader=yaml.UnsafeLoader))
+    assert config["replay_buffer_kwargs"] == {"reward_stats_over": "all"}
+    assert config["buffer_size"] == C.preset(source)["buffer_size"]  # the paper's 1M buffer
+    paper = dataclasses.replace(C.RUNS["maac_semi_s5"], folder=str(tmp_path / "paper"))
+    C.start_from(paper, source)  # the same seed, preset and world: its first 1M is n48_s5's
+    assert not C.finished(paper)
+
+
 def test_a_grid_row_that_goes_on_from_another_reuses_its_rows(tmp_path, monkeypatch):
     """ablations.grid_rows: the row's checkpoints up to its start row's budget are that row's, not measured again."""
     from benchmarks.paper import ablations as A
@@ -523,6 +545,25 @@ def test_the_buffer_row_is_shown_beside_the_paper_run_from_the_same_checkpoint(t
     one = C.evaluate_snapshot(two_seeds / "maac_semi" / "1000000.pt", "ForagingSemiClustered-v0", 1)
     assert table[0].split(" | ")[1:5] == ["70.0 ± 2.0", "50.0 ± 1.0", "60.0 ± 3.0", C.pm(one.collected_at[:, -1])]
     assert table[1].split(" | ")[2] == "–"  # maac_semi has no record at 1.1M here
+
+
+def test_a_row_is_shown_beside_a_paper_run_still_training(two_seeds):
+    """ablations.partner_cells: a paper run not yet published gives its cells from its committed trace (progress.json
+    and the snapshots beside it), so a pair shows before the paper run reaches its budget."""
+    import shutil
+
+    from benchmarks.paper import ablations as A
+
+    (two_seeds / "maac_semi_s5").mkdir()
+    shutil.copyfile(two_seeds / "maac_semi" / "1000000.pt", two_seeds / "maac_semi_s5" / "1000000.pt")
+    assert A.partner_cells("maac_semi_s5", [1_000_000], {}, episodes=1) == {}  # no trace yet
+    (two_seeds / "maac_semi_s5" / "progress.json").write_text(json.dumps(
+        {"in_progress": True, "validation": [{"transitions": 1_000_000, "collected": 40.0, "collected_ci95": 2.0}]}))
+    cells = A.partner_cells("maac_semi_s5", [1_000_000, 1_100_000], {}, episodes=1)
+    one = C.evaluate_snapshot(two_seeds / "maac_semi_s5" / "1000000.pt", "ForagingSemiClustered-v0", 1)
+    assert cells[1_000_000][:2] == ("40.0 ± 2.0", C.pm(one.collected_at[:, -1]))
+    assert cells[1_100_000] == ("–", "–", "–")  # not reached yet
+    assert not C.available("maac_semi_s5")  # and nothing else reads it as published
 
 
 def test_the_buffer_row_of_another_seed_is_shown_beside_its_grid_row_pair():

@@ -197,6 +197,28 @@ def test_maac_replay_buffer_saves_its_filled_rows_only(tmp_path):
     assert model.replay_buffer.pos == 35
 
 
+def test_maac_resumed_with_reward_stats_over_all_switches_the_loaded_buffer(tmp_path):
+    """A run resumed with replay_buffer_kwargs reward_stats_over='all' (an ablation's -params) standardises by
+    every transition from then on, starting from the loaded buffer's statistics."""
+    from tests.maac.helpers import fill_buffer
+
+    small = small_model(n_envs=2, buffer_size=40)  # 20 rows
+    fill_buffer(small, steps=15)
+    small.save(tmp_path / "m")
+    small.save_replay_buffer(tmp_path / "buffer.pkl")
+    before = small.replay_buffer.reward_statistics()
+    resumed = MAAC.load(tmp_path / "m", env=small_env(n_envs=2),
+                        replay_buffer_kwargs=dict(reward_stats_over="all"))
+    resumed.load_replay_buffer(tmp_path / "buffer.pkl")
+    buf = resumed.replay_buffer
+    assert buf.reward_stats_over == "all" and buf._rows_added == 15
+    np.testing.assert_allclose(buf.reward_statistics()[0], before[0])
+    fill_buffer(resumed, steps=10)  # wraps: 5 of the 15 rows overwritten, and still counted
+    assert buf.full and buf._rows_added == 25
+    assert buf.reward_statistics()[0].shape == (resumed.n_agents,)
+    assert not np.allclose(buf.reward_statistics()[0], buf.agent_rewards.reshape(-1, resumed.n_agents).mean(0))
+
+
 @pytest.mark.parametrize("optimize_memory_usage", [False, True])
 def test_maac_resumed_with_a_larger_buffer_grows_the_loaded_one(tmp_path, optimize_memory_usage):
     from tests.maac.helpers import fill_buffer

@@ -5,6 +5,7 @@ import pytest
 import torch as th
 import torch.nn.functional as F
 
+from maac_sb3.common.contract import agent_rewards_from_infos
 from maac_sb3.maac.policies import AttentionCritic, actor_parameters_per_agent_clip
 from tests.maac.helpers import fill_buffer, small_env, small_model
 
@@ -148,6 +149,32 @@ def test_maac_reward_statistics_match_the_filled_buffer():
     np.testing.assert_allclose(std, rows.std(0), rtol=1e-6, atol=1e-9)
     # the stored per-agent rewards sum to the stored team reward
     np.testing.assert_allclose(buf.agent_rewards.sum(-1), buf.rewards, rtol=1e-5, atol=1e-5)
+
+
+def test_maac_reward_statistics_over_all_keep_what_was_overwritten():
+    """reward_stats_over="all": the statistics of every agent reward ever stored, not only the stored ones."""
+    model = small_model(buffer_size=64, replay_buffer_kwargs=dict(reward_stats_over="all"))
+    buf = model.replay_buffer
+    written = []
+    add = buf.add
+
+    def recording_add(obs, next_obs, action, reward, done, infos):
+        written.append(agent_rewards_from_infos(infos, model.n_agents))
+        add(obs, next_obs, action, reward, done, infos)
+
+    buf.add = recording_add
+    fill_buffer(model, steps=40)  # 16 rows per env: 24 rows overwritten
+    assert buf.full and len(written) == 40
+    every = np.concatenate(written).astype(np.float64)
+    mean, std = buf.reward_statistics()
+    np.testing.assert_allclose(mean, every.mean(0), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(std, every.std(0), rtol=1e-6, atol=1e-9)
+    stored = buf.agent_rewards.reshape(-1, model.n_agents)
+    assert not np.allclose(mean, stored.mean(0))  # the overwritten rows count
+    buf.set_reward_stats_over("buffer")  # back to the reference's: the stored rows alone
+    np.testing.assert_allclose(buf.reward_statistics()[0], stored.mean(0), rtol=1e-6, atol=1e-9)
+    with pytest.raises(ValueError, match="reward_stats_over='window'"):
+        buf.set_reward_stats_over("window")
 
 
 def test_maac_standardised_rewards_use_buffer_statistics(model):
