@@ -3,7 +3,8 @@
     python benchmarks/paper/learning_curves.py
 
 Writes benchmarks/results/paper/learning_curves.{png,md}: MAAC's training-episode foraging/collected (100-step
-episodes) per run, and CPFA's GA best-so-far per trial.
+episodes) per run, and CPFA's GA best-so-far per trial; the md also summarises the curves of the 256-resource runs
+kept in benchmarks/paper/models/n256/.
 """
 
 from __future__ import annotations
@@ -24,9 +25,14 @@ def run() -> str:
             ax.plot(*zip(*pts), label=name, lw=1)
             lines.append(f"| {name} | {len(pts)} | {pts[-1][1]:.1f} |")
     block = 250_000  # MAAC's curves summarised per block of training transitions: where they rise and fall
-    for name, run in C.RUNS.items():
-        curve = [r for r in C.record(name).get("learning_curve", []) if "rollout/ep_rew_mean" in r]
-        if run.algo != "maac" or not curve:
+    # the paper runs, then the same runs as they trained on 256 resources before the preset moved (models/n256/, the
+    # ablation docs/results.md §3 reads their curves from)
+    maac = [(name, C.record(name)) for name, run in C.RUNS.items() if run.algo == "maac"]
+    maac += [(f"{p.stem} (256 training resources, models/n256/)", C.record(f"{C.N256.name}/{p.stem}"))
+             for p in sorted(C.N256.glob("*.json"))]
+    for name, rec in maac:
+        curve = [r for r in rec.get("learning_curve", []) if "rollout/ep_rew_mean" in r]
+        if not curve:
             continue
         lines += ["", f"**{name}**, means over each {block:,} training transitions of the 100-step training "
                   "episodes' reward (`rollout/ep_rew_mean`, summed over the robots) and collections:", "",
