@@ -57,7 +57,6 @@ far; n48 also seed 3); the table adds each group's mean over its seeds, with a 9
 from __future__ import annotations
 
 import argparse
-import json
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -515,14 +514,9 @@ def partner_cells(partner: str, marks: list[int], by_run: dict[str, list[dict]],
     if partner in ABLATIONS:
         return {int(r["transitions"]): (cell(r, "validation"), cell(r, "argmax_at_1000"), cell(r, "sampled_at_1000"))
                 for r in by_run.get(partner, [])}
-    trace = C.progress_path(partner)
-    if C.available(partner):
-        validation = C.record(partner).get("validation") or []
-    elif trace.exists():
-        validation = json.loads(trace.read_text()).get("validation") or []
-    else:
+    if not C.available(partner) and not C.progress_path(partner).exists():
         return {}
-    val = {int(r["transitions"]): r for r in validation}
+    val = {int(r["transitions"]): r for r in C.validation_of(partner)}
     cells = {}
     for mark in marks:
         theirs = {}

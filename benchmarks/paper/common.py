@@ -51,6 +51,9 @@ class Run:
     params: tuple[str, ...] = ()  # -params: hyperparameters on top of the file's (ablations)
     budget: int | None = None  # -n; None: the hyperparameter file's (the paper's scale)
     folder: str = str(RUNS_REL)  # the log folder (-f), relative to the repository root
+    # its run folder (replay buffer included) was lost before its budget: its committed trace (models/<name>/:
+    # validation scores and policy snapshots to where it got) is final, and gives a best on validation, no last
+    lost: bool = False
 
 
 RUN_LIST = [
@@ -58,9 +61,11 @@ RUN_LIST = [
     # two more training seeds of maac_semi, each in its own log folder (the zoo numbers runs per env, not per seed).
     # Seeds 3 and 4, not 1 and 2: the grid's n48_s1/_s2 (the first 1M of a seed 1/2 run) were trained on another
     # machine whose folders are gone, and the same seed trained again here is another run (docs/results.md §5).
-    # Seed 3's folder was lost at 1.84M (its snapshots to 1.8M stay committed under its name): seed 5 takes its place
+    # Seed 3's folder was lost at 1.84M and seed 4's at 2.1M (their snapshots stay committed under their names): each
+    # gives its best on validation from that trace, and seed 5 is the third seed to reach the budget
     *(Run(f"maac_semi_s{k}", "maac", "ForagingSemiClustered-v0", f"35,000 episodes x 100 steps (paper), training "
-          f"seed {k}", seed=k, folder=str(RUNS_REL / "seeds" / f"maac_semi_s{k}")) for k in (3, 4, 5)),
+          f"seed {k}", seed=k, folder=str(RUNS_REL / "seeds" / f"maac_semi_s{k}"), lost=k in (3, 4))
+      for k in (3, 4, 5)),
     Run("maac_random", "maac", "ForagingRandom-v0", "35,000 episodes x 100 steps (paper)"),
     Run("maac_clustered", "maac", "ForagingClustered-v0", "35,000 episodes x 100 steps (paper)"),
     Run("maac_blocks", "maac", BLOCKS_ID, "30,000 episodes x 100 steps (paper)"),
@@ -80,10 +85,17 @@ def seed_group(name: str) -> str:
     return re.sub(r"_s\d+$", "", name)
 
 
-def seed_runs(group: str) -> list[str]:
-    """The committed runs of ``group`` (itself and its ``_s<k>`` seed runs), seed 0 first."""
-    return sorted((r.name for r in RUN_LIST if seed_group(r.name) == group and available(r.name)),
-                  key=lambda n: RUNS[n].seed)
+def seed_runs(group: str, which: str | None = None) -> list[str]:
+    """The committed runs of ``group`` (itself and its ``_s<k>`` seed runs), seed 0 first; for its best on validation
+    (``which="best"``) also the runs lost before their budget, from their final committed traces."""
+    return sorted((r.name for r in RUN_LIST if seed_group(r.name) == group
+                   and (available(r.name) or which == "best" and lost_trace(r.name))), key=lambda n: RUNS[n].seed)
+
+
+def lost_trace(name: str) -> bool:
+    """Whether ``name`` is a run lost before its budget whose committed trace (progress.json) stands in for it."""
+    run = RUNS.get(base_name(name))
+    return bool(run and run.lost and not available(run.name) and progress_path(run.name).exists())
 
 
 def base_name(name: str) -> str:
@@ -456,6 +468,21 @@ def record(name: str) -> dict:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
+def run_record(name: str) -> dict:
+    """A paper run's committed record: once published, models/<run>.json; before, its trace's (a MAAC run still
+    training or lost: models/<run>/progress.json, with its validation scores and manifest so far); {} without."""
+    name = base_name(name)
+    if (MODELS / f"{name}.json").exists():
+        return record(name)
+    trace = progress_path(name)
+    return json.loads(trace.read_text()) if trace.exists() else {}
+
+
+def validation_of(name: str) -> list[dict]:
+    """A MAAC paper run's committed validation scores (``run_record``'s)."""
+    return run_record(name).get("validation") or []
+
+
 def evaluate(name: str, env_id: str, episodes: int = EPISODES, seed: int = SEED):
     """The committed model ``name`` on ``episodes`` seeded 1000-step episodes of ``env_id``.
 
@@ -493,7 +520,7 @@ def selected_mark(name: str, which: str) -> int | None:
     """The transitions of a committed MAAC run's ``which`` model: its best on validation (the committed validation
     scores; the earliest of equals) or its last snapshot. None without the record."""
     if which == "best":
-        rows = record(base_name(name)).get("validation") or []
+        rows = validation_of(name)
         return max(rows, key=lambda r: (r["collected"], -r["transitions"]))["transitions"] if rows else None
     marks = snapshot_marks(name)
     return max(marks) if marks else None
@@ -545,7 +572,8 @@ def maac_entries(group: str) -> list[Entry]:
 
 def entry_runs(entry: Entry) -> list[str]:
     """The committed runs an entry's numbers come from (MAAC: each training seed's)."""
-    return seed_runs(entry.name) if entry.which is not None else [entry.name] if available(entry.name) else []
+    return seed_runs(entry.name, entry.which) if entry.which is not None else [entry.name] if available(entry.name) \
+        else []
 
 
 _RESULTS_CACHE: dict = {}
@@ -560,7 +588,7 @@ def results_by_run(entry: Entry, env_id: str, episodes: int = EPISODES) -> dict:
         if entry.which is None:
             got = {entry.name: evaluate(entry.name, env_id, episodes)} if available(entry.name) else {}
         else:
-            got = {n: r for n in seed_runs(entry.name)
+            got = {n: r for n in seed_runs(entry.name, entry.which)
                    if (r := evaluate_selected(n, entry.which, env_id, episodes, entry.deterministic)) is not None}
         _RESULTS_CACHE[key] = got
     return _RESULTS_CACHE[key]
@@ -575,7 +603,7 @@ def entry_marks(entry: Entry) -> list[tuple[str, int | None]]:
     """(run, transitions of its selected model) for each seed of a MAAC entry that has one."""
     if entry.which is None:
         return []
-    marks = [(n, selected_mark(n, entry.which)) for n in seed_runs(entry.name)]
+    marks = [(n, selected_mark(n, entry.which)) for n in seed_runs(entry.name, entry.which)]
     return [(n, m) for n, m in marks if m is not None or entry.which == "last"]
 
 
@@ -606,7 +634,18 @@ def seeds_note(entries: list[Entry]) -> list[str]:
             "the mean over the seeds with a 95 % CI over the seeds' means (with one seed, over its test episodes); "
             "each seed contributes its model selected on the validation worlds (best on validation) or its last, "
             "acting by argmax (as the reference evaluates) or sampling its policy (as in training).")
+    lost = [n for n in runs if lost_trace(n)]
+    if lost:
+        reach = ", ".join(f"`{n}` at {lost_reach(n):,}" for n in lost)
+        text += (f" Lost before their budget with their run folders ({reach} transitions), "
+                 f"{'these give' if len(lost) > 1 else 'this gives'} a best on validation from the committed trace "
+                 "and no last model.")
     return ["", text + (" Models: " + "; ".join(parts) + "." if parts else "")]
+
+
+def lost_reach(name: str) -> int:
+    """The transitions a lost run's committed trace reached (its manifest's, as its last segment saved them)."""
+    return int(run_record(name)["manifest"]["timesteps"])
 
 
 def mean_ci(x) -> tuple[float, float]:
@@ -656,14 +695,15 @@ def provenance(names: list[str]) -> list[str]:
     """One line per model: its budget, wall time and machine, from its manifest."""
     lines = ["", "Models (benchmarks/paper/models/, each with its manifest):", ""]
     for n in dict.fromkeys(map(base_name, names)):
-        if not available(n):
+        if not available(n) and not lost_trace(n):
             continue
-        m = record(n).get("manifest", {})
+        m = run_record(n).get("manifest", {})
         segs = m.get("segments", [])
         machine = segs[-1]["machine"]["cpu"] if segs else "unknown"
+        lost = f" (lost there with its run folder: its committed trace, models/{n}/)" if lost_trace(n) else ""
         lines.append(f"* `{n}`: {RUNS[n].algo} trained on {RUNS[n].env}, {m.get('timesteps', '?')} timesteps "
-                     f"of a budget of {m.get('budget_timesteps', '?')}, {m.get('wall_seconds_total', '?')} s of "
-                     f"training in {len(segs)} segment(s) on {machine}")
+                     f"of a budget of {m.get('budget_timesteps', '?')}{lost}, {m.get('wall_seconds_total', '?')} s "
+                     f"of training in {len(segs)} segment(s) on {machine}")
     return lines
 
 

@@ -3,8 +3,9 @@
     python benchmarks/paper/headline.py      # after the experiments (reproduce.py runs it last)
 
 MAAC's rows are measured here, with the experiments' own evaluations (common.results: reproduce.py evaluates each
-model once): every committed training seed of maac_semi (maac_semi, maac_semi_s1, ...), each by its best
-checkpoint on the validation worlds and by its last, from the runs' committed policy snapshots
+model once): every committed training seed of maac_semi (maac_semi, maac_semi_s3, ...), each by its best
+checkpoint on the validation worlds and by its last (a seed lost before its budget, by its best alone, from its
+final trace: common.Run.lost), from the runs' committed policy snapshots
 (benchmarks/paper/models/<run>/<transitions>.pt), acting by argmax and sampled, on the test worlds of the three
 layouts; a cell is the mean over the seeds with a 95 % CI over the seeds' means. CPFA's and DDSA's rows come from
 the experiments' CSVs in benchmarks/results/paper/ (Table II, Fig. 6, Fig. 8). Beyond the paper, each preset of
@@ -21,7 +22,7 @@ from dataclasses import dataclass
 from benchmarks.paper import common as C
 
 CONTROLLERS = ("CPFA", "DDSA")  # from the experiments' CSVs; MAAC's rows are measured here, over its training seeds
-MAAC_GROUP = "maac_semi"  # MAAC trained on semi-clustered, with its seed runs maac_semi_s4, maac_semi_s5
+MAAC_GROUP = "maac_semi"  # MAAC trained on semi-clustered, with its seed runs maac_semi_s3, _s4 (lost), _s5
 PAPER = {"MAAC": "133.58 (+9.1 % / -11.3 %)", "CPFA": "73.89 (-21.9 % / -30.7 %)"}
 WHICH = C.WHICH
 FORAGER_SEEDS = 3  # what the README states holds over three training seeds

@@ -41,7 +41,7 @@ def main() -> None:
                          f"checkpoints in {C.run_dir(run).relative_to(C.ROOT)}; train with "
                          f"python benchmarks/paper/reproduce.py --retrain {run.name}")
     found = [c for k, c in enumerate(found) if k % args.every == args.every - 1 or k == len(found) - 1]
-    validation = {r["transitions"]: r["collected"] for r in C.record(run.name).get("validation") or []}
+    validation = {r["transitions"]: r["collected"] for r in C.validation_of(run.name)}
     ddsa = C.evaluate("ddsa", run.env, args.episodes)
     rows = []
     for steps, path in found:

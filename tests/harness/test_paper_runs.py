@@ -454,6 +454,31 @@ def test_headline_gives_maac_over_its_training_seeds(two_seeds):
     assert best["semi-clustered_ci95"] == round(h, 2)
 
 
+def test_a_seed_lost_before_its_budget_gives_its_best_on_validation_from_its_trace(two_seeds):
+    """A run declared lost (Run.lost: its folder went before its budget) counts among the seeds of the best-on-
+    validation rows from its committed trace (progress.json and its snapshots), and not among the last's."""
+    from benchmarks.paper import headline as H
+
+    assert C.RUNS["maac_semi_s3"].lost and C.RUNS["maac_semi_s4"].lost and not C.RUNS["maac_semi_s5"].lost
+    record = json.loads((two_seeds / "maac_semi_s3.json").read_text())
+    for suffix in (".zip", ".json"):  # maac_semi_s3 as it is committed: never published, its trace only
+        (two_seeds / f"maac_semi_s3{suffix}").unlink()
+    assert C.seed_runs("maac_semi", "best") == C.seed_runs("maac_semi") == ["maac_semi"]  # no trace yet
+    (two_seeds / "maac_semi_s3" / "progress.json").write_text(json.dumps(
+        {"in_progress": True, "validation": record["validation"], "manifest": {"timesteps": 1_844_916}}))
+    assert C.seed_runs("maac_semi", "best") == ["maac_semi", "maac_semi_s3"]
+    assert C.seed_runs("maac_semi", "last") == ["maac_semi"] and not C.available("maac_semi_s3")
+    rows = {(r["mode"], r["selection"]): r for r in H.maac_rows(1)}
+    assert rows[("argmax", "best")]["runs"] == "maac_semi maac_semi_s3"
+    assert rows[("argmax", "best")]["marks"] == "900000 700000"  # its best from the trace's validation scores
+    assert rows[("sampled", "last")]["runs"] == "maac_semi" and rows[("sampled", "last")]["seeds"] == 1
+    note = C.seeds_note(C.maac_entries("maac_semi"))[1]
+    assert "Lost before their budget with their run folders (`maac_semi_s3` at 1,844,916 transitions)" in note
+    assert "last: `maac_semi` at 1,000,000." in note
+    assert any("`maac_semi_s3`" in line and "lost there with its run folder" in line
+               for line in C.provenance(C.seed_runs("maac_semi", "best")))
+
+
 def test_experiments_give_maac_over_its_seeds_with_both_selections(two_seeds, monkeypatch):
     """Fig. 5 and Table II give MAAC's four rows (best on validation and last, argmax and sampled) over its seeds,
     from the same evaluations as the headline's."""
