@@ -148,6 +148,8 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=30, help="timed rounds per row")
     parser.add_argument("--buffer-size", type=int, default=1_000_000)
     parser.add_argument("--train-transitions", type=int, default=20_000)
+    parser.add_argument("--name", default="maac_update", help="results file stem in benchmarks/results/ (another "
+                        "machine's run beside this one's, e.g. maac_update_epyc)")
     args = parser.parse_args()
     if args.quick:
         args.rounds, args.buffer_size, args.train_transitions = 10, 100_000, 4_000
@@ -202,11 +204,12 @@ def main() -> None:
             print(f"  learning check bf16={flag}: collected {learning[flag]:.2f} per 50-step episode (2 seeds)")
 
     RESULTS.mkdir(parents=True, exist_ok=True)
-    with open(RESULTS / "maac_update.csv", "w", newline="") as f:
+    with open(RESULTS / f"{args.name}.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    command = "python benchmarks/maac_update.py" + (" --quick" if args.quick else "")
+    command = "python benchmarks/maac_update.py" + (" --quick" if args.quick else "") + \
+        (f" --name {args.name}" if args.name != "maac_update" else "")
     lines = [
         "# MAAC update round: batched vs per-agent loop",
         "",
@@ -241,8 +244,8 @@ def main() -> None:
                   "deterministic evaluation on 16 "
                   "seeds, mean of training seeds 0 and 1: resources collected per 50-step episode "
                   f"float32 **{learning[False]:.2f}**, bf16 **{learning[True]:.2f}**. bf16 stays off by default."]
-    (RESULTS / "maac_update.md").write_text("\n".join(lines) + "\n")
-    print(f"\nwrote {RESULTS / 'maac_update.csv'} and {RESULTS / 'maac_update.md'}")
+    (RESULTS / f"{args.name}.md").write_text("\n".join(lines) + "\n")
+    print(f"\nwrote {RESULTS / (args.name + '.csv')} and {RESULTS / (args.name + '.md')}")
 
 
 if __name__ == "__main__":
