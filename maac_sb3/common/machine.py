@@ -13,14 +13,34 @@ import platform
 from typing import Any
 
 
-def cpu_name() -> str:
-    """The CPU's model name from /proc/cpuinfo, else what ``platform`` knows, else ``"unknown"``."""
-    cpu = platform.processor() or platform.machine() or "unknown"
+def _cpuinfo() -> dict[str, str]:
+    """The first processor's fields of /proc/cpuinfo ({} where there is none)."""
+    fields: dict[str, str] = {}
     try:
         with open("/proc/cpuinfo") as f:
-            return next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+            for line in f:
+                if not line.strip():
+                    break
+                key, _, value = line.partition(":")
+                fields.setdefault(key.strip(), value.strip())
     except OSError:
-        return cpu
+        pass
+    return fields
+
+
+def cpu_name() -> str:
+    """The CPU's model name from /proc/cpuinfo with its family, model and widest vector instructions, e.g.
+    ``"AMD EPYC (family 26 model 2, AVX-512, avx512_bf16)"``: virtual machines often show one name for CPUs that
+    round and run differently (an AVX2 EPYC and an AVX-512 one). Else what ``platform`` knows, else ``"unknown"``."""
+    info = _cpuinfo()
+    if "model name" not in info:
+        return platform.processor() or platform.machine() or "unknown"
+    flags = set(info.get("flags", "").split())
+    isa = "AMX" if "amx_tile" in flags else "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else None
+    bf16 = [f for f in ("amx_bf16", "avx512_bf16") if f in flags][:1]
+    ident = [f"family {info['cpu family']} model {info['model']}"] if "cpu family" in info and "model" in info else []
+    detail = ", ".join(ident + ([isa] if isa else []) + bf16)
+    return f"{info['model name']} ({detail})" if detail else info["model name"]
 
 
 def machine(torch: bool = True) -> dict[str, Any]:
@@ -69,10 +89,9 @@ def load_average() -> tuple[float, float, float]:
 
 def bf16_hardware() -> str:
     """Which bf16 matrix instructions the CPU has (without them torch emulates bf16 matmuls, slower than float32)."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            flags = next(line for line in f if line.startswith("flags")).split()
-    except (OSError, StopIteration):
+    flags = _cpuinfo().get("flags")
+    if flags is None:
         return "unknown"
+    flags = flags.split()
     found = [f for f in ("amx_bf16", "avx512_bf16") if f in flags]
     return ", ".join(found) if found else "none (no amx_bf16 or avx512_bf16: bf16 matmuls are emulated)"

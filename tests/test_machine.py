@@ -1,0 +1,26 @@
+"""maac_sb3.common.machine: the CPU a manifest or a results file names tells apart machines that share a name."""
+
+from maac_sb3.common import machine as M
+
+ZEN2 = {"model name": "AMD EPYC", "cpu family": "23", "model": "49", "flags": "fpu sse2 avx avx2 fma"}
+ZEN5 = {"model name": "AMD EPYC", "cpu family": "26", "model": "2", "flags": "avx2 avx512f avx512vl avx512_bf16"}
+
+
+def test_cpu_name_tells_apart_two_cpus_of_one_model_name(monkeypatch):
+    monkeypatch.setattr(M, "_cpuinfo", lambda: ZEN2)
+    zen2 = M.cpu_name()
+    assert zen2 == "AMD EPYC (family 23 model 49, AVX2)"
+    assert M.bf16_hardware().startswith("none")
+    monkeypatch.setattr(M, "_cpuinfo", lambda: ZEN5)
+    assert M.cpu_name() == "AMD EPYC (family 26 model 2, AVX-512, avx512_bf16)" != zen2
+    assert M.bf16_hardware() == "avx512_bf16" and M.machine(torch=False)["cpu"] == M.cpu_name()
+
+
+def test_cpu_name_without_cpuinfo_falls_back_to_platform(monkeypatch):
+    monkeypatch.setattr(M, "_cpuinfo", lambda: {})
+    assert M.cpu_name() and M.bf16_hardware() == "unknown"
+
+
+def test_cpuinfo_reads_the_first_processor():
+    info = M._cpuinfo()
+    assert not info or "processor" in info
