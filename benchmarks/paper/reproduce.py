@@ -6,8 +6,9 @@
     python benchmarks/paper/reproduce.py --start-from maac_semi=n48 --retrain maac_semi   # on from a grid run
     python benchmarks/paper/reproduce.py --progress maac_semi_s3   # snapshots of a run still training, to commit
 
-Runs: maac_semi (with training seeds 3, 4 and 5: maac_semi_s3 and maac_semi_s4 were lost at 1.84M and 2.1M and give
-their best on validation from their committed traces; maac_semi_s5), maac_random, maac_clustered, maac_blocks
+Runs: maac_semi (with training seeds 3 to 6: maac_semi_s3 and maac_semi_s4 were lost at 1.84M and 2.1M and give
+their best on validation from their committed traces; maac_semi_s5, maac_semi_s6), maac_random, maac_clustered,
+maac_blocks
 (MAAC at the paper's scale, hours each on 2 cores; killed runs, and runs stopped with Ctrl-C before their budget,
 resume from their last checkpoint), cpfa_semi, cpfa_blocks (the full GA, minutes), ddsa. Training goes through
 ``python -m maac_sb3.train`` into runs/paper/ and the results are copied to benchmarks/paper/models/ with their
