@@ -76,9 +76,9 @@ def maac_rows(episodes: int) -> list[dict]:
         if got:
             for layout, env in C.LAYOUT_IDS.items():
                 m, h, over = C.stat(C.results(e, env, episodes), lambda r: r.collected_at[:, -1])
-                row[f"{layout}_mean"], row[f"{layout}_ci95"], row["ci_over"] = round(m, 2), round(h, 2), over
-            row["agent_collisions_mean"] = round(C.stat(C.results(e, C.LAYOUT_IDS["semi-clustered"], episodes),
-                                                        lambda r: r.agent_collisions)[0], 2)
+                row[f"{layout}_mean"], row[f"{layout}_ci95"], row["ci_over"] = m, h, over  # rounded in the csv only
+            row["agent_collisions_mean"] = C.stat(C.results(e, C.LAYOUT_IDS["semi-clustered"], episodes),
+                                                  lambda r: r.agent_collisions)[0]
         rows.append(row)
     return rows
 
@@ -142,7 +142,10 @@ def table(episodes: int) -> tuple[list[str], list[dict]]:
 
 def run(episodes: int = C.EPISODES) -> str:
     lines, maac = table(episodes)
-    C.write_csv(C.RESULTS / "headline.csv", maac)
+    # the csv's cells rounded as the experiments' are; the md formats the unrounded means (as fig5.md does), so the
+    # two tables never round one number differently
+    C.write_csv(C.RESULTS / "headline.csv", [{k: round(v, 2) if isinstance(v, float) else v for k, v in r.items()}
+                                              for r in maac])
     lines = [C.seeds_line(episodes), "", *lines, *C.seeds_note(C.maac_entries(MAAC_GROUP)), "",
              "MAAC is trained on semi-clustered. Its block collisions are maac_blocks' (Fig. 8). CPFA and DDSA come "
              "from Table II and Fig. 6. docs/results.md has every experiment.",

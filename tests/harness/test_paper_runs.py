@@ -450,8 +450,8 @@ def test_headline_gives_maac_over_its_training_seeds(two_seeds):
     per_seed = [C.evaluate_snapshot(tmp_path / n / f"{m}.pt", "ForagingSemiClustered-v0", 1).collected_at[0, -1]
                 for n, m in (("maac_semi", 900_000), ("maac_semi_s3", 700_000))]
     m, h = C.mean_ci(per_seed)
-    assert best["ci_over"] == "seeds" and best["semi-clustered_mean"] == round(m, 2)
-    assert best["semi-clustered_ci95"] == round(h, 2)
+    assert best["ci_over"] == "seeds" and best["semi-clustered_mean"] == pytest.approx(m)
+    assert best["semi-clustered_ci95"] == pytest.approx(h)
 
 
 def test_a_seed_lost_before_its_budget_gives_its_best_on_validation_from_its_trace(two_seeds):
@@ -499,7 +499,7 @@ def test_experiments_give_maac_over_its_seeds_with_both_selections(two_seeds, mo
     for (mode, which), row in head.items():
         label = f"MAAC{' sampled' if mode == 'sampled' else ''}, {C.WHICH[which]}"
         assert float(fig5[label]["collected_mean"]) == float(table2[label]["collected_mean"]) == \
-            row["semi-clustered_mean"]
+            round(row["semi-clustered_mean"], 2)
         assert fig5[label]["seeds"] == "2" and fig5[label]["ci_over"] == "seeds"
     md = (two_seeds / "results" / "fig5.md").read_text()
     assert "`maac_semi` at 900,000, `maac_semi_s3` at 700,000" in md
