@@ -5,6 +5,7 @@
     python benchmarks/paper/reproduce.py --retrain maac_semi cpfa_semi   # only these runs
     python benchmarks/paper/reproduce.py --start-from maac_semi=n48 --retrain maac_semi   # on from a grid run
     python benchmarks/paper/reproduce.py --progress maac_semi_s3   # snapshots of a run still training, to commit
+    benchmarks/paper/watch_progress.sh maac_semi_s5    # beside its training: --progress and a commit per 100k
 
 Runs: maac_semi (with training seeds 3 to 6: maac_semi_s3 and maac_semi_s4 were lost at 1.84M and 2.1M and give
 their best on validation from their committed traces; maac_semi_s5, maac_semi_s6), maac_random, maac_clustered,

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Commit a MAAC paper run's trace as it trains, so a lost machine leaves it: at each new 100k checkpoint,
+# `reproduce.py --progress RUN` (a policy snapshot per checkpoint and the validation scores, into
+# benchmarks/paper/models/RUN/), then a commit of that folder alone (other staged work is left as it is).
+#
+#   nohup benchmarks/paper/watch_progress.sh maac_semi_s5 > runs/watch_maac_semi_s5.log 2>&1 &
+#
+# Run it from the repository root beside the training (it is light: one thread, niced, once per checkpoint);
+# PYTHON names the interpreter (default .venv/bin/python). Kill it before the session ends.
+set -u
+RUN=${1:?usage: watch_progress.sh RUN}
+PYTHON=${PYTHON:-.venv/bin/python}
+export PYTHONPATH="$PWD:$PWD/envs${PYTHONPATH:+:$PYTHONPATH}" OMP_NUM_THREADS=1
+folder=$("$PYTHON" -c "from benchmarks.paper import common as C; print(C.run_dir(C.RUNS['$RUN']))") || exit 2
+seen=""
+while true; do
+  sleep "${WATCH_INTERVAL:-240}"
+  latest=$(ls "$folder"/rl_model_*_steps.zip 2>/dev/null | sort -V | tail -n 1)
+  [ -n "$latest" ] && [ "$latest" != "$seen" ] || continue
+  [ $(( $(date +%s) - $(stat -c %Y "$latest") )) -gt 60 ] || continue  # written whole
+  nice -n 10 "$PYTHON" benchmarks/paper/reproduce.py --progress "$RUN" || continue
+  msg=$("$PYTHON" -c "
+import json
+v = json.load(open('benchmarks/paper/models/$RUN/progress.json'))['validation'][-1]
+t = v['transitions']
+print(f\"$RUN at {t / 1e6:g}M\" if t >= 1e6 else f\"$RUN at {t // 1000}k\", end='')
+print(f\": its policy snapshots and validation {v['collected']:.1f} ± {v['collected_ci95']:.1f}\")")
+  git add "benchmarks/paper/models/$RUN" && git commit -q -m "$msg" -- "benchmarks/paper/models/$RUN" \
+    && seen=$latest && echo "$(date -u +%H:%M) $msg"
+done
