@@ -25,6 +25,10 @@ v = json.load(open('benchmarks/paper/models/$RUN/progress.json'))['validation'][
 t = v['transitions']
 print(f\"$RUN at {t / 1e6:g}M\" if t >= 1e6 else f\"$RUN at {t // 1000}k\", end='')
 print(f\": its policy snapshots and validation {v['collected']:.1f} ± {v['collected_ci95']:.1f}\")")
-  git add "benchmarks/paper/models/$RUN" && git commit -q -m "$msg" -- "benchmarks/paper/models/$RUN" \
-    && seen=$latest && echo "$(date -u +%H:%M) $msg"
+  git add "benchmarks/paper/models/$RUN" || continue
+  if git diff --cached --quiet -- "benchmarks/paper/models/$RUN"; then
+    seen=$latest  # committed already (a watcher started again after its run's last checkpoint)
+  elif git commit -q -m "$msg" -- "benchmarks/paper/models/$RUN"; then
+    seen=$latest && echo "$(date -u +%H:%M) $msg"
+  fi
 done
