@@ -644,8 +644,10 @@ def seeds_note(entries: list[Entry]) -> list[str]:
 
 
 def lost_reach(name: str) -> int:
-    """The transitions a lost run's committed trace reached (its manifest's, as its last segment saved them)."""
-    return int(run_record(name)["manifest"]["timesteps"])
+    """The transitions a lost run's committed trace reached: its manifest's, as its last segment saved them (a trace
+    written before the run's first manifest: its last snapshot's mark)."""
+    reached = (run_record(name).get("manifest") or {}).get("timesteps")
+    return int(reached) if reached is not None else max(snapshot_marks(name), default=0)
 
 
 def mean_ci(x) -> tuple[float, float]:

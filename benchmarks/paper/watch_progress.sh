@@ -15,16 +15,24 @@ folder=$("$PYTHON" -c "from benchmarks.paper import common as C; print(C.run_dir
 seen=""
 while true; do
   sleep "${WATCH_INTERVAL:-240}"
+  if [ -e "benchmarks/paper/models/$RUN.json" ]; then  # published: its record replaces the trace
+    echo "$RUN is published; stopping"; exit 0
+  fi
   latest=$(ls "$folder"/rl_model_*_steps.zip 2>/dev/null | sort -V | tail -n 1)
   [ -n "$latest" ] && [ "$latest" != "$seen" ] || continue
   [ $(( $(date +%s) - $(stat -c %Y "$latest") )) -gt 60 ] || continue  # written whole
+  steps=${latest##*rl_model_}; steps=${steps%_steps.zip}
+  validated=$(tail -n 1 "$folder/validation.csv" 2>/dev/null | cut -d, -f1)
+  # the checkpoint is saved before its validation runs: wait for its row (paper runs validate at every checkpoint)
+  [[ "$validated" =~ ^[0-9]+$ ]] && [ "$validated" -ge "$steps" ] || continue
   nice -n 10 "$PYTHON" benchmarks/paper/reproduce.py --progress "$RUN" || continue
   msg=$("$PYTHON" -c "
 import json
 v = json.load(open('benchmarks/paper/models/$RUN/progress.json'))['validation'][-1]
 t = v['transitions']
 print(f\"$RUN at {t / 1e6:g}M\" if t >= 1e6 else f\"$RUN at {t // 1000}k\", end='')
-print(f\": its policy snapshots and validation {v['collected']:.1f} ± {v['collected_ci95']:.1f}\")")
+print(f\": its policy snapshots and validation {v['collected']:.1f} ± {v['collected_ci95']:.1f}\")") \
+    || msg="$RUN: its policy snapshots so far"
   git add "benchmarks/paper/models/$RUN" || continue
   if git diff --cached --quiet -- "benchmarks/paper/models/$RUN"; then
     seen=$latest  # committed already (a watcher started again after its run's last checkpoint)

@@ -477,6 +477,9 @@ def test_a_seed_lost_before_its_budget_gives_its_best_on_validation_from_its_tra
     assert "last: `maac_semi` at 1,000,000." in note
     assert any("`maac_semi_s3`" in line and "lost there with its run folder" in line
                for line in C.provenance(C.seed_runs("maac_semi", "best")))
+    (two_seeds / "maac_semi_s3" / "progress.json").write_text(json.dumps({"validation": record["validation"],
+                                                                          "manifest": {}}))
+    assert C.lost_reach("maac_semi_s3") == 1_000_000  # no manifest yet: its last snapshot's mark
 
 
 def test_experiments_give_maac_over_its_seeds_with_both_selections(two_seeds, monkeypatch):
