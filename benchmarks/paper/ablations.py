@@ -514,7 +514,7 @@ def partner_cells(partner: str, marks: list[int], by_run: dict[str, list[dict]],
     if partner in ABLATIONS:
         return {int(r["transitions"]): (cell(r, "validation"), cell(r, "argmax_at_1000"), cell(r, "sampled_at_1000"))
                 for r in by_run.get(partner, [])}
-    if not C.available(partner) and not C.progress_path(partner).exists():
+    if not C.run_record(partner):
         return {}
     val = {int(r["transitions"]): r for r in C.validation_of(partner)}
     cells = {}

@@ -93,9 +93,10 @@ def seed_runs(group: str, which: str | None = None) -> list[str]:
 
 
 def lost_trace(name: str) -> bool:
-    """Whether ``name`` is a run lost before its budget whose committed trace (progress.json) stands in for it."""
+    """Whether ``name`` is a run lost before its budget (never published) whose committed trace stands in for it
+    (``run_record``: models/<run>/progress.json)."""
     run = RUNS.get(base_name(name))
-    return bool(run and run.lost and not available(run.name) and progress_path(run.name).exists())
+    return bool(run and run.lost and not available(run.name) and run_record(run.name))
 
 
 def base_name(name: str) -> str:

@@ -28,6 +28,11 @@ def _cpuinfo() -> dict[str, str]:
     return fields
 
 
+def _bf16_flags(flags: set[str]) -> list[str]:
+    """The CPU flags of bf16 matrix instructions among ``flags``, the faster first."""
+    return [f for f in ("amx_bf16", "avx512_bf16") if f in flags]
+
+
 def cpu_name() -> str:
     """The CPU's model name from /proc/cpuinfo with its family, model and widest vector instructions, e.g.
     ``"AMD EPYC (family 26 model 2, AVX-512, avx512_bf16)"``: virtual machines often show one name for CPUs that
@@ -37,7 +42,7 @@ def cpu_name() -> str:
         return platform.processor() or platform.machine() or "unknown"
     flags = set(info.get("flags", "").split())
     isa = "AMX" if "amx_tile" in flags else "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else None
-    bf16 = [f for f in ("amx_bf16", "avx512_bf16") if f in flags][:1]
+    bf16 = _bf16_flags(flags)[:1]
     ident = [f"family {info['cpu family']} model {info['model']}"] if "cpu family" in info and "model" in info else []
     detail = ", ".join(ident + ([isa] if isa else []) + bf16)
     return f"{info['model name']} ({detail})" if detail else info["model name"]
@@ -92,6 +97,5 @@ def bf16_hardware() -> str:
     flags = _cpuinfo().get("flags")
     if flags is None:
         return "unknown"
-    flags = flags.split()
-    found = [f for f in ("amx_bf16", "avx512_bf16") if f in flags]
+    found = _bf16_flags(set(flags.split()))
     return ", ".join(found) if found else "none (no amx_bf16 or avx512_bf16: bf16 matmuls are emulated)"
