@@ -538,6 +538,13 @@ def evaluate_selected(name: str, which: str, env_id: str, episodes: int = EPISOD
     return None
 
 
+def has_selected(name: str, which: str) -> bool:
+    """Whether ``evaluate_selected`` has a model to evaluate for ``name``'s ``which``: the selected mark's committed
+    snapshot, or for the last model a run's zip."""
+    mark = selected_mark(name, which)
+    return mark is not None and snapshot_path(name, mark).exists() or which == "last" and available(name)
+
+
 def over_seeds(per_seed: list) -> tuple[float, float, str]:
     """Mean and 95 % CI half-width of per-seed samples: over the seeds' means (Student t, so it holds the spread
     between training seeds and, through each mean, the test episodes') with more than one seed, else over the one
@@ -573,8 +580,9 @@ def maac_entries(group: str) -> list[Entry]:
 
 def entry_runs(entry: Entry) -> list[str]:
     """The committed runs an entry's numbers come from (MAAC: each training seed's)."""
-    return seed_runs(entry.name, entry.which) if entry.which is not None else [entry.name] if available(entry.name) \
-        else []
+    if entry.which is not None:
+        return [n for n in seed_runs(entry.name, entry.which) if has_selected(n, entry.which)]
+    return [entry.name] if available(entry.name) else []
 
 
 _RESULTS_CACHE: dict = {}
@@ -589,8 +597,8 @@ def results_by_run(entry: Entry, env_id: str, episodes: int = EPISODES) -> dict:
         if entry.which is None:
             got = {entry.name: evaluate(entry.name, env_id, episodes)} if available(entry.name) else {}
         else:
-            got = {n: r for n in seed_runs(entry.name, entry.which)
-                   if (r := evaluate_selected(n, entry.which, env_id, episodes, entry.deterministic)) is not None}
+            got = {n: evaluate_selected(n, entry.which, env_id, episodes, entry.deterministic)
+                   for n in entry_runs(entry)}
         _RESULTS_CACHE[key] = got
     return _RESULTS_CACHE[key]
 
@@ -604,8 +612,7 @@ def entry_marks(entry: Entry) -> list[tuple[str, int | None]]:
     """(run, transitions of its selected model) for each seed of a MAAC entry that has one."""
     if entry.which is None:
         return []
-    marks = [(n, selected_mark(n, entry.which)) for n in seed_runs(entry.name, entry.which)]
-    return [(n, m) for n, m in marks if m is not None or entry.which == "last"]
+    return [(n, selected_mark(n, entry.which)) for n in entry_runs(entry)]
 
 
 def stat(res: list, metric) -> tuple[float, float, str]:

@@ -231,6 +231,24 @@ def test_best_on_validation_is_evaluated_from_its_committed_snapshot(tmp_path, m
     assert res.collected_at.shape[0] == 1 and res.collected_at[0, -1] == again.collected_at[0, -1]
 
 
+def test_a_seed_without_its_selected_snapshot_is_left_out_of_the_rows_and_their_note(tmp_path, monkeypatch):
+    """A lost seed whose best mark has no committed snapshot gives no cell, so the note does not name it either."""
+    import shutil
+
+    monkeypatch.setattr(C, "MODELS", tmp_path)
+    for name in ("maac_semi_s3", "maac_semi_s4"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "progress.json").write_text(json.dumps({"validation": [
+            {"transitions": 900_000, "collected": 100.8, "collected_ci95": 12.8}]}))
+    shutil.copyfile(C.ROOT / "benchmarks" / "paper" / "models" / "grid" / "n48_900000.pt",
+                    tmp_path / "maac_semi_s3" / "900000.pt")
+    best = C.Entry("MAAC, best on validation", "maac_semi", "best")
+    assert C.seed_runs("maac_semi", "best") == ["maac_semi_s3", "maac_semi_s4"]
+    assert C.entry_runs(best) == ["maac_semi_s3"] and C.entry_marks(best) == [("maac_semi_s3", 900_000)]
+    note = " ".join(C.seeds_note([best]))
+    assert "`maac_semi_s3`" in note and "maac_semi_s4" not in note
+
+
 def test_checkpoint_table_regenerates_from_the_committed_snapshots(tmp_path, monkeypatch):
     """Once the run folder is gone, maac_checkpoints.py reads the run's committed snapshots and validation scores."""
     import shutil
