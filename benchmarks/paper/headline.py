@@ -10,7 +10,8 @@ final trace: common.Run.lost), from the runs' committed policy snapshots
 layouts; a cell is the mean over the seeds with a 95 % CI over the seeds' means. CPFA's and DDSA's rows come from
 the experiments' CSVs in benchmarks/results/paper/ (Table II, Fig. 6, Fig. 8). Beyond the paper, each preset of
 :data:`BEYOND` (maac_sb3/hyperparams/<preset>.yml, one grid row each) gets a row from beyond.csv
-(benchmarks/paper/beyond.py) once its row has three training seeds. Writes headline.{md,csv};
+(benchmarks/paper/beyond.py) once its row has three training seeds. Writes headline.{md,csv} (the csv also
+gives each seed's mean, per layout, in the order of its runs);
 tests/test_results_docs.py checks that the README quotes it.
 """
 
@@ -77,8 +78,11 @@ def maac_rows(episodes: int) -> list[dict]:
             for layout, env in C.LAYOUT_IDS.items():
                 m, h, over = C.stat(C.results(e, env, episodes), lambda r: r.collected_at[:, -1])
                 row[f"{layout}_mean"], row[f"{layout}_ci95"], row["ci_over"] = m, h, over  # rounded in the csv only
-            row["agent_collisions_mean"] = C.stat(C.results(e, C.LAYOUT_IDS["semi-clustered"], episodes),
-                                                  lambda r: r.agent_collisions)[0]
+                row[f"{layout}_per_seed"] = " ".join(f"{r.collected_at[:, -1].mean():.1f}"
+                                                     for r in C.results_by_run(e, env, episodes).values())
+            semi = C.results(e, C.LAYOUT_IDS["semi-clustered"], episodes)
+            row["agent_collisions_mean"] = C.stat(semi, lambda r: r.agent_collisions)[0]
+            row["agent_collisions_per_seed"] = " ".join(f"{r.agent_collisions.mean():.1f}" for r in semi)
         rows.append(row)
     return rows
 
