@@ -433,11 +433,13 @@ def snapshot_checkpoint(run: Run, mark: int, checkpoint: Path, path: Path, test_
                          f"trace (git rm it) or train this seed under a new name")
 
 
-def write_snapshots(run: Run, test_world: dict) -> None:
+def write_snapshots(run: Run, test_world: dict) -> list[int]:
     """A policy snapshot of each of the run's 100k checkpoints (models/<name>/<transitions>.pt), each one already
-    committed checked against its checkpoint (``snapshot_checkpoint``)."""
-    for mark, checkpoint in checkpoint_marks(run).items():
+    committed checked against its checkpoint (``snapshot_checkpoint``); returns their marks."""
+    marks = checkpoint_marks(run)
+    for mark, checkpoint in marks.items():
         snapshot_checkpoint(run, mark, checkpoint, snapshot_path(run.name, mark), test_world)
+    return list(marks)
 
 
 def progress_path(name: str) -> Path:
@@ -455,11 +457,14 @@ def write_progress(run: Run) -> Path:
     folder = run_dir(run)
     if run.algo != "maac" or not folder.is_dir():
         raise SystemExit(f"{run.name}: no MAAC run folder at {_shown(folder)}")
-    write_snapshots(run, test_world_kwargs(trained_env_kwargs(str(folder), run.env)))
+    last = max(write_snapshots(run, test_world_kwargs(trained_env_kwargs(str(folder), run.env))), default=0)
     manifest = json.loads((folder / "manifest.json").read_text()) if (folder / "manifest.json").exists() else {}
+    # the scores of the marks snapshotted here, no later: the run trains on while the snapshots are written, so a
+    # newer checkpoint's score may be in validation.csv by now, and a trace must never select a mark it does not hold
+    validation = [r for r in validation_rows(folder) if r["transitions"] <= last]
     path = progress_path(run.name)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"run": run.__dict__, "in_progress": True, "validation": validation_rows(folder),
+    path.write_text(json.dumps({"run": run.__dict__, "in_progress": True, "validation": validation,
                                 "manifest": manifest}, indent=1))
     return path
 

@@ -181,10 +181,13 @@ def test_publish_snapshots_every_checkpoint_and_keeps_the_validation_scores(tmp_
     folder.mkdir(parents=True)
     model = small_model()
     model.save(folder / "rl_model_99996_steps.zip")
-    (folder / "validation.csv").write_text("timesteps,collected,collected_ci95,best,seconds\n99996,12.0,1.0,12.0,1\n")
+    # a newer score than the checkpoints listed (the run trains on while its snapshots are written) stays out of
+    # the trace: a trace's scores are those of the marks it holds
+    (folder / "validation.csv").write_text("timesteps,collected,collected_ci95,best,seconds\n99996,12.0,1.0,12.0,1\n"
+                                           "199992,19.5,1.2,19.5,1\n")
     # still training: its trace so far (reproduce.py --progress) is committed, but it is not a published run
     progress = json.loads(C.write_progress(run).read_text())
-    assert progress["in_progress"] and progress["validation"][0]["collected"] == 12.0
+    assert progress["in_progress"] and [v["collected"] for v in progress["validation"]] == [12.0]
     assert (tmp_path / "models" / "maac_semi_s1" / "100000.pt").exists() and not C.available(run.name)
     committed = (tmp_path / "models" / "maac_semi_s1" / "100000.pt").read_bytes()
     # the folder lost and the seed trained again elsewhere: another run, which must not extend the committed trace
