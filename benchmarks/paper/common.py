@@ -532,22 +532,24 @@ def selected_mark(name: str, which: str) -> int | None:
     return max(marks) if marks else None
 
 
-def evaluate_selected(name: str, which: str, env_id: str, episodes: int = EPISODES, deterministic: bool = True):
-    """A committed MAAC run's best-on-validation or last model (``which``) on the test episodes of ``env_id``, from
-    its policy snapshot; a run committed before snapshots gives its last model from its zip, and no best (None)."""
+def selected_model(name: str, which: str) -> Path | None:
+    """What ``which`` (best on validation or last) of a committed MAAC run is: the selected mark's policy snapshot,
+    or for a run committed before snapshots its zip as its last model (and no best); None without one."""
     mark = selected_mark(name, which)
     if mark is not None and snapshot_path(name, mark).exists():
-        return evaluate_snapshot(snapshot_path(name, mark), env_id, episodes, deterministic)
-    if which == "last" and available(name):
-        return evaluate(base_name(name) + ("" if deterministic else SAMPLED), env_id, episodes)
-    return None
+        return snapshot_path(name, mark)
+    return model_path(name) if which == "last" and available(name) else None
 
 
-def has_selected(name: str, which: str) -> bool:
-    """Whether ``evaluate_selected`` has a model to evaluate for ``name``'s ``which``: the selected mark's committed
-    snapshot, or for the last model a run's zip."""
-    mark = selected_mark(name, which)
-    return mark is not None and snapshot_path(name, mark).exists() or which == "last" and available(name)
+def evaluate_selected(name: str, which: str, env_id: str, episodes: int = EPISODES, deterministic: bool = True):
+    """A committed MAAC run's best-on-validation or last model (``selected_model``) on the test episodes of
+    ``env_id``; None without one."""
+    model = selected_model(name, which)
+    if model is None:
+        return None
+    if model.suffix == ".pt":
+        return evaluate_snapshot(model, env_id, episodes, deterministic)
+    return evaluate(base_name(name) + ("" if deterministic else SAMPLED), env_id, episodes)
 
 
 def over_seeds(per_seed: list) -> tuple[float, float, str]:
@@ -586,7 +588,7 @@ def maac_entries(group: str) -> list[Entry]:
 def entry_runs(entry: Entry) -> list[str]:
     """The committed runs an entry's numbers come from (MAAC: each training seed's)."""
     if entry.which is not None:
-        return [n for n in seed_runs(entry.name, entry.which) if has_selected(n, entry.which)]
+        return [n for n in seed_runs(entry.name, entry.which) if selected_model(n, entry.which) is not None]
     return [entry.name] if available(entry.name) else []
 
 

@@ -76,10 +76,10 @@ def maac_rows(episodes: int) -> list[dict]:
                    seeds=len(got), marks=" ".join(str(C.selected_mark(n, e.which)) for n in got))
         if got:
             for layout, env in C.LAYOUT_IDS.items():
-                m, h, over = C.stat(C.results(e, env, episodes), lambda r: r.collected_at[:, -1])
+                res = C.results(e, env, episodes)
+                m, h, over = C.stat(res, lambda r: r.collected_at[:, -1])
                 row[f"{layout}_mean"], row[f"{layout}_ci95"], row["ci_over"] = m, h, over  # rounded in the csv only
-                row[f"{layout}_per_seed"] = " ".join(f"{r.collected_at[:, -1].mean():.1f}"
-                                                     for r in C.results_by_run(e, env, episodes).values())
+                row[f"{layout}_per_seed"] = " ".join(f"{r.collected_at[:, -1].mean():.1f}" for r in res)
             semi = C.results(e, C.LAYOUT_IDS["semi-clustered"], episodes)
             row["agent_collisions_mean"] = C.stat(semi, lambda r: r.agent_collisions)[0]
             row["agent_collisions_per_seed"] = " ".join(f"{r.agent_collisions.mean():.1f}" for r in semi)
