@@ -1,6 +1,6 @@
 """Training speed of a real MAAC run: transitions/s, where the time goes, and the paper-scale wall time.
 
-    python benchmarks/train_speed.py [--transitions 24000] [--rates 200 100] [--bf16]
+    python benchmarks/train_speed.py [--transitions 24000] [--rates 200 100] [--bf16] [--name train_speed]
 
 For each update rate (4 rounds per ``steps_per_update`` transitions: 200 is the paper code's, 100 the MAAC
 reference's) and precision, ``MAAC.learn`` trains on ``ForagingVecEnv(12, 'ForagingSemiClustered-v0',
@@ -12,7 +12,7 @@ per update round, and the projected wall time of the paper-scale run (35,000 epi
 transitions) beside the reference implementation's projection for its update rounds alone (190 ms a round on
 2 cores: 7.4 h at 4 rounds per 100 transitions, half that per 200). Also the replay buffer's memory per
 million transitions, and the load average before and after (time it on a quiet machine). Writes
-benchmarks/results/train_speed.{md,csv}.
+benchmarks/results/<name>.{md,csv} (``--name``, default train_speed: another name keeps another machine's run).
 """
 
 from __future__ import annotations
@@ -88,6 +88,7 @@ def main() -> None:
     p.add_argument("--rates", type=int, nargs="+", default=[200, 100], help="steps_per_update values")
     p.add_argument("--bf16", action="store_true", help="also under bf16 autocast")
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--name", default="train_speed", help="results file stem under benchmarks/results/")
     args = p.parse_args()
     th.set_num_threads(args.threads)
     load_before = load_average()
@@ -102,7 +103,7 @@ def main() -> None:
                   f"(the reference's update rounds alone: {row['reference_update_hours']} h)", flush=True)
     load_after = load_average()
     RESULTS.mkdir(parents=True, exist_ok=True)
-    with open(RESULTS / "train_speed.csv", "w", newline="") as f:
+    with open(RESULTS / f"{args.name}.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
@@ -123,8 +124,8 @@ def main() -> None:
               f"{r['ms_per_round']} | {r['ms_per_vector_step']} | {100 * r['update_share']:.0f} % | "
               f"{r['paper_hours']} h | "
               f"{r['reference_update_hours']} h | {r['buffer_gib_per_million']} |" for r in rows]
-    (RESULTS / "train_speed.md").write_text("\n".join(lines) + "\n")
-    print(f"\nwrote {RESULTS / 'train_speed.csv'} and {RESULTS / 'train_speed.md'}")
+    (RESULTS / f"{args.name}.md").write_text("\n".join(lines) + "\n")
+    print(f"\nwrote {RESULTS / f'{args.name}.csv'} and {RESULTS / f'{args.name}.md'}")
 
 
 if __name__ == "__main__":

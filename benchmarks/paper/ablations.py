@@ -39,6 +39,8 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
     python benchmarks/paper/ablations.py --train n48_s5 --skip-evaluation
     python benchmarks/paper/reproduce.py --start-from maac_semi_s5=n48_s5 --retrain maac_semi_s5 --train-only
     python benchmarks/paper/ablations.py --train n48_stats_all_s5 --skip-evaluation
+    for n in n48_bf16 n48_bf16_s1 n48_bf16_s2; do  # bf16 against float32 (n48's own seeds 0, 1, 2 at 500k)
+        python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --grid-only
 
 A row with ``start`` goes on from that row's finished run (common.start_from: its folder is copied, the row's
@@ -267,6 +269,18 @@ ABLATIONS["n48_stats_all_s5"] = replace(grid(
     "every transition ever stored instead of the stored ones (MAAC's replay_buffer_kwargs reward_stats_over 'all'); "
     "training seed 5 (from n48_s5; beside maac_semi_s5, which goes on from the same checkpoint)", "n_resources:48",
     params=("replay_buffer_kwargs:{'reward_stats_over':'all'}",)), seed=5, budget=SEED3_BUDGET, start="n48_s5")
+
+# bf16 against float32 (docs/maac.md, Speed): the update's forward passes under bfloat16 autocast, which runs a round
+# 1.5x faster on a CPU with AVX512_BF16 (and slower on one without). It becomes the default only if learning is
+# unchanged on the foraging world: 3 training seeds x 500k transitions each way, on the test worlds. The float32 side
+# is the grid's lead (n48: the paper preset) at its 500k checkpoint with the same seeds, so only the bf16 side trains.
+BF16_SEEDS = (0, 1, 2)
+for _seed in BF16_SEEDS:
+    ABLATIONS["n48_bf16" + (f"_s{_seed}" if _seed else "")] = replace(grid(
+        "the grid's lead (n48, the paper preset) with the update's forward passes under bfloat16 autocast (MAAC's "
+        f"bf16), {BUDGET:,} transitions" + (f"; training seed {_seed}" if _seed else ""), "n_resources:48",
+        params=("bf16:True",)), seed=_seed, budget=BUDGET)
+PRECISION = {"n48_bf16": "n48"}  # a bf16 row and the float32 row it repeats, at the bf16 row's budget
 
 _ORDER = list(ABLATIONS)
 assert all(a.start is None or _ORDER.index(a.start) < _ORDER.index(n) for n, a in ABLATIONS.items()), \
@@ -553,6 +567,40 @@ def paired_table(by_run: dict[str, list[dict]], episodes: int) -> list[str]:
     return lines
 
 
+def precision_table(by_run: dict[str, list[dict]]) -> list[str]:
+    """Each PRECISION pair over the training seeds both have reached the bf16 row's budget with: per seed the test
+    score of the checkpoint at that budget and of the best on validation up to it, and their mean with a 95 % CI
+    over the seeds (as seeds_table)."""
+    lines = []
+    for ours, theirs in PRECISION.items():
+        budget = ABLATIONS[ours].budget
+        reached: dict[str, dict[int, list[dict]]] = {}
+        for name, rs in by_run.items():
+            upto = [r for r in rs if int(r["transitions"]) <= budget]
+            if seed_group(name) in (ours, theirs) and any(int(r["transitions"]) == budget for r in upto):
+                reached.setdefault(seed_group(name), {})[ABLATIONS[name].seed] = upto
+        seeds = sorted(set(reached.get(ours, {})) & set(reached.get(theirs, {})))
+        if not seeds:
+            continue
+        lines += ["", f"`{ours}` beside `{theirs}` (its float32 twin) at {budget:,} transitions, training seeds "
+                  f"{', '.join(map(str, seeds))} (test worlds by step 1000; mean ± 95 % CI over the seeds):", "",
+                  "| run | checkpoint | argmax, per seed | argmax | sampled, per seed | sampled |",
+                  "|---|---|---|---:|---|---:|"]
+        for label, pick in ((f"{budget // 1000}k", lambda rs: next(r for r in rs if int(r["transitions"]) == budget)),
+                            (f"best on validation up to {budget // 1000}k",
+                             lambda rs: max(rs, key=lambda r: float(r["validation"])))):
+            for group in (theirs, ours):
+                chosen = [pick(reached[group][seed]) for seed in seeds]
+                cells = []
+                for key in ("argmax_at_1000", "sampled_at_1000"):
+                    values = [float(r[key]) for r in chosen]
+                    cells += [", ".join(f"{v:.1f}" for v in values), C.pm(values)]
+                marks = ", ".join(f"{int(r['transitions']) // 1000}k" for r in chosen)
+                where = f"{label} ({marks})" if label.startswith("best") else label
+                lines.append(f"| {group} | {where} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def grid_report(episodes: int, remeasure: bool = False) -> str:
     """The training-world grid: each run's test score at every 100k checkpoint, and its best-on-validation and last
     checkpoints side by side. Writes ablation_grid.{md,csv}."""
@@ -584,7 +632,7 @@ def grid_report(episodes: int, remeasure: bool = False) -> str:
                      f"{cell(best, 'validation')} | {cell(best, 'argmax_at_1000')} | {cell(best, 'sampled_at_1000')} | "
                      f"{cell(last, 'argmax_at_1000')} ({int(last['transitions']) // 1000}k) | "
                      f"{cell(last, 'sampled_at_1000')} | {cell(best, 'sampled_agent_collisions')} |")
-    lines += seeds_table(by_run) + paired_table(by_run, episodes)
+    lines += seeds_table(by_run) + paired_table(by_run, episodes) + precision_table(by_run)
     if any(r.get("kept") for r in rows):
         lines += ["", "Rows whose checkpoints are no longer on disk are kept from the committed ablation_grid.csv."]
     lines += ["", "Train a row: `python benchmarks/paper/ablations.py --train NAME` (the command it runs is printed)."]

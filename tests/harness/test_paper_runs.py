@@ -685,3 +685,37 @@ def test_the_headline_gains_the_forager_preset_only_with_three_seeds():
     assert H.forager_line(rows(2)) is None and H.forager_line([]) is None
     line = H.forager_line(rows(3))
     assert "(3 training seeds)" in line and "| 160.0 ± 2.0 (+10.0 % / -5.0 %) |" in line and "| 50.0 |" in line
+
+
+def test_bf16_rows_are_set_beside_their_float32_twin_over_the_seeds_both_reached():
+    """ablations.precision_table: n48_bf16's seeds beside n48's same seeds at the bf16 rows' 500k budget, both at
+    that checkpoint and at the best on validation up to it; a seed that has not reached 500k on both sides is left
+    out, and n48's checkpoints past 500k are not its candidates."""
+    from benchmarks.paper import ablations as A
+
+    for seed in A.BF16_SEEDS:
+        name = "n48_bf16" + (f"_s{seed}" if seed else "")
+        a = A.ABLATIONS[name]
+        assert (a.seed, a.budget, a.params, a.env_kwargs) == (seed, 500_000, ("bf16:True",), ("n_resources:48",))
+        twin = A.ABLATIONS["n48" + (f"_s{seed}" if seed else "")]
+        assert twin.params == () and twin.env_kwargs == a.env_kwargs and twin.seed == seed
+
+    def rows(name, marks, base):
+        # validation peaks at 400k; the test score rises with the mark
+        return [{"name": name, "transitions": m, "validation": str(90.0 if m == 400_000 else 10.0),
+                 "argmax_at_1000": str(base + m / 100_000), "sampled_at_1000": str(base + 50 + m / 100_000)}
+                for m in marks]
+
+    upto = [100_000 * k for k in range(1, 6)]
+    by_run = {"n48": rows("n48", upto + [600_000, 700_000], 10), "n48_s1": rows("n48_s1", upto, 20),
+              "n48_s2": rows("n48_s2", upto, 30), "n48_bf16": rows("n48_bf16", upto, 11),
+              "n48_bf16_s1": rows("n48_bf16_s1", upto, 21), "n48_bf16_s2": rows("n48_bf16_s2", upto[:3], 31)}
+    lines = A.precision_table(by_run)
+    assert "training seeds 0, 1 (" in lines[1]  # seed 2's bf16 run is short of 500k
+    table = {tuple(cell.strip() for cell in line.split("|")[1:3]): line.split(" | ")[2:]
+             for line in lines if line.startswith("| n48")}
+    assert table[("n48", "500k")][0] == "15.0, 25.0"
+    assert table[("n48_bf16", "500k")][0] == "16.0, 26.0"
+    assert table[("n48", "best on validation up to 500k (400k, 400k)")][0] == "14.0, 24.0"
+    assert table[("n48_bf16", "best on validation up to 500k (400k, 400k)")][2] == "65.0, 75.0"
+    assert A.precision_table({k: v for k, v in by_run.items() if "bf16" not in k}) == []
