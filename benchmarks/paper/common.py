@@ -61,10 +61,10 @@ RUN_LIST = [
     # more training seeds of maac_semi, each in its own log folder (the zoo numbers runs per env, not per seed).
     # Seeds 3 and up, not 1 and 2: the grid's n48_s1/_s2 (the first 1M of a seed 1/2 run) were trained on another
     # machine whose folders are gone, and the same seed trained again here is another run (docs/results.md §5).
-    # Seed 3's folder was lost at 1.84M and seed 4's at 2.1M (their snapshots stay committed under their names): each
-    # gives its best on validation from that trace; seeds 5 and 6 are the second and third to reach the budget
+    # Seed 3's folder was lost at 1.84M, seed 4's at 2.1M and seed 6's at 2.9M (their snapshots stay committed under
+    # their names): each gives its best on validation from that trace; seed 5 is the second to reach the budget
     *(Run(f"maac_semi_s{k}", "maac", "ForagingSemiClustered-v0", f"35,000 episodes x 100 steps (paper), training "
-          f"seed {k}", seed=k, folder=str(RUNS_REL / "seeds" / f"maac_semi_s{k}"), lost=k in (3, 4))
+          f"seed {k}", seed=k, folder=str(RUNS_REL / "seeds" / f"maac_semi_s{k}"), lost=k in (3, 4, 6))
       for k in (3, 4, 5, 6)),
     Run("maac_random", "maac", "ForagingRandom-v0", "35,000 episodes x 100 steps (paper)"),
     Run("maac_clustered", "maac", "ForagingClustered-v0", "35,000 episodes x 100 steps (paper)"),
