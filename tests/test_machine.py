@@ -14,11 +14,14 @@ def test_cpu_name_tells_apart_two_cpus_of_one_model_name(monkeypatch):
     monkeypatch.setattr(M, "_cpuinfo", lambda: ZEN5)
     assert M.cpu_name() == "AMD EPYC (family 26 model 2, AVX-512, avx512_bf16)" != zen2
     assert M.bf16_hardware() == "avx512_bf16" and M.machine(torch=False)["cpu"] == M.cpu_name()
+    assert M.has_bf16_matmul.__wrapped__()  # the cached function, read again
+    monkeypatch.setattr(M, "_cpuinfo", lambda: ZEN2)
+    assert not M.has_bf16_matmul.__wrapped__()
 
 
 def test_cpu_name_without_cpuinfo_falls_back_to_platform(monkeypatch):
     monkeypatch.setattr(M, "_cpuinfo", lambda: {})
-    assert M.cpu_name() and M.bf16_hardware() == "unknown"
+    assert M.cpu_name() and M.bf16_hardware() == "unknown" and not M.has_bf16_matmul.__wrapped__()
 
 
 def test_cpuinfo_reads_the_first_processor():

@@ -2,7 +2,8 @@
 
 :func:`machine` is the record (CPU, cores, torch, its threads, CUDA, Python); :func:`machine_line` its one-line
 form; :func:`code_version` the code a run trained with; :func:`load_average` and :func:`bf16_hardware` the extras
-some benchmarks print beside it. torch is imported only when the record asks for it.
+some benchmarks print beside it; :func:`has_bf16_matmul` what ``MAAC(bf16="auto")`` decides by. torch is imported
+only when the record asks for it.
 """
 
 from __future__ import annotations
@@ -90,6 +91,13 @@ def code_version() -> dict[str, Any] | None:
 def load_average() -> tuple[float, float, float]:
     """The 1, 5 and 15 minute load averages, rounded to 2 decimals (the machine is shared: say how busy)."""
     return tuple(round(x, 2) for x in os.getloadavg())
+
+
+@functools.lru_cache(maxsize=1)
+def has_bf16_matmul() -> bool:
+    """Whether the CPU has bf16 matrix instructions (``amx_bf16`` or ``avx512_bf16``), where bf16 autocast is faster
+    than float32 (``MAAC(bf16="auto")``); False where the CPU's flags cannot be read."""
+    return bool(_bf16_flags(set((_cpuinfo().get("flags") or "").split())))
 
 
 def bf16_hardware() -> str:

@@ -3,8 +3,8 @@
 # The paper's schedule with the reference implementation's defaults (docs/reference.md §1.4-1.5):
 # 35,000 training episodes x 100 steps (3.5M transitions; 30,000 episodes for the blocks world), 12 envs,
 # 4 update rounds each time the transition count crosses a multiple of 100, batch 1024, lr 1e-3, tau 1e-3,
-# gamma 0.99, reward_scale 100, in the paper's training world: 48 resources (docs/results.md §5). About 2.4
-# hours on 2 CPU cores (benchmarks/results/train_speed.md).
+# gamma 0.99, reward_scale 100, in the paper's training world: 48 resources (docs/results.md §5). About 2 hours
+# in float32 on 2 CPU cores, 1.1 with bf16 where the CPU has it (benchmarks/results/train_speed_epyc.md).
 #
 # A short budget: -n sets the transitions, e.g. a few minutes here:
 #   python -m maac_sb3.train --algo maac --env ForagingSemiClustered-v0 -n 40000 --eval-freq -1
@@ -31,6 +31,9 @@ default: &paper
   gradient_steps: 4          # num_updates
   steps_per_update: 100      # 4 rounds per 100 transitions
   reward_scale: 100.0        # alpha = 0.01
+  bf16: auto                 # bf16 autocast where the CPU has bf16 matrix instructions (amx_bf16, avx512_bf16),
+                             # float32 elsewhere: 1.75x the training speed there, learning level with float32 over
+                             # 3 seeds x 500k (docs/maac.md, Speed); -params bf16:False for the float32 round
 
 ForagingRandom-v0: *paper
 ForagingSemiClustered-v0: *paper

@@ -31,6 +31,7 @@ default: &forager
   gradient_steps: 4
   steps_per_update: 100
   reward_scale: 100.0
+  bf16: auto                 # as maac.yml; the seeds docs/results.md reports trained in float32 (bf16:False)
   demonstrator: lookahead    # MAAC(demonstrator=...): docs/maac.md
   critic_warmup: 4000
   demo_bc_weight: 1.0

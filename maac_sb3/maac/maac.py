@@ -21,6 +21,7 @@ from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from maac_sb3.common.contract import EnvContractError, check_spaces
+from maac_sb3.common.machine import has_bf16_matmul
 from maac_sb3.common.perf import flush_denormals, keep_freed_memory
 from maac_sb3.maac.buffers import MAACReplayBuffer, MAACReplayBufferSamples
 from maac_sb3.maac.demonstrations import DEMONSTRATORS
@@ -98,7 +99,10 @@ class MAAC(OffPolicyAlgorithm):
         agent's cross-entropy to the demonstrator's choices on a batch of the demonstrations (kept in memory, not
         saved: a loaded model regenerates them, which their seeding makes the same)
     :param critic_warmup: the first this many update rounds update the critic (and its target) only (0: none)
-    :param bf16: run the forward passes of the update under bfloat16 autocast (CPU AMX); off by default
+    :param bf16: run the forward passes of the update under bfloat16 autocast: ``True``, ``False`` (the default:
+        float32, equal to the loop reference) or ``"auto"``: on where the CPU has bf16 matrix instructions
+        (``amx_bf16`` or ``avx512_bf16``; elsewhere torch emulates them, slower than float32) or the GPU supports
+        bf16, float32 elsewhere (:attr:`bf16_active`). The paper preset asks for ``"auto"`` (docs/maac.md, Speed)
     :param flush_denormals: treat floats below 1.2e-38 as zero in every torch thread while updating (on by
         default; see maac_sb3/common/perf.py: without it the critic's decaying weights slow rounds ~8x)
     :param replay_buffer_class: default :class:`MAACReplayBuffer` (it must store ``agent_rewards``)
@@ -153,7 +157,7 @@ class MAAC(OffPolicyAlgorithm):
         demo_env_kwargs: dict[str, Any] | None = None,
         demo_bc_weight: float = 0.0,
         critic_warmup: int = 0,
-        bf16: bool = False,
+        bf16: bool | str = False,
         flush_denormals: bool = True,
         replay_buffer_class: type[MAACReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
@@ -232,6 +236,7 @@ class MAAC(OffPolicyAlgorithm):
             ("critic_warmup", self.critic_warmup, int(self.critic_warmup) >= 0, "an int >= 0 (update rounds)"),
             ("critic_max_grad_norm", self.critic_max_grad_norm,
              self.critic_max_grad_norm is None or self.critic_max_grad_norm > 0, "None or a float > 0"),
+            ("bf16", self.bf16, self.bf16 in (True, False, "auto"), "True, False or 'auto'"),
         ]
         for name, value, ok, allowed in checks:
             if not ok:
@@ -280,8 +285,18 @@ class MAAC(OffPolicyAlgorithm):
             self._pending_rounds += crossed * self.gradient_steps
 
     # --- one update round -----------------------------------------------------------------------------------
+    @property
+    def bf16_active(self) -> bool:
+        """Whether the update runs under bf16 autocast on this machine (``bf16="auto"`` resolved here: a run
+        resumed on another machine may differ; each segment's manifest records its machine's CPU)."""
+        if self.bf16 != "auto":
+            return bool(self.bf16)
+        if self.device.type == "cuda":
+            return th.cuda.is_bf16_supported()
+        return self.device.type == "cpu" and has_bf16_matmul()
+
     def _autocast(self):
-        if self.bf16:
+        if self.bf16_active:
             return th.autocast(device_type=self.device.type, dtype=th.bfloat16)
         return contextlib.nullcontext()
 

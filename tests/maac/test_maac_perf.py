@@ -30,3 +30,21 @@ def test_maac_keep_freed_memory_stops_page_faults_on_reused_activations():
         th.empty(6 * 1024 * 128).fill_(1.0)
     faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
     assert faults < 50 * 768 / 10  # without it every block is fresh memory: 768 faults (4 KB pages) each
+
+
+def test_maac_bf16_auto_follows_the_cpus_bf16_matrix_instructions(monkeypatch):
+    """bf16="auto" autocasts where the CPU has amx_bf16 or avx512_bf16 (faster than float32 there), not where torch
+    would emulate bf16; True and False are what they say, and anything else is refused."""
+    import pytest
+
+    from maac_sb3.maac import maac as maac_module
+    from tests.maac.helpers import small_model
+
+    model = small_model(bf16="auto")
+    for native in (True, False):
+        monkeypatch.setattr(maac_module, "has_bf16_matmul", lambda: native)
+        assert model.bf16_active is native
+        assert isinstance(model._autocast(), th.autocast) is native
+    assert small_model(bf16=True).bf16_active and not small_model().bf16_active
+    with pytest.raises(ValueError, match=r"MAAC.bf16='yes' is not allowed: True, False or 'auto'"):
+        small_model(bf16="yes")
