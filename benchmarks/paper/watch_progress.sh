@@ -15,7 +15,9 @@ folder=$("$PYTHON" -c "from benchmarks.paper import common as C; print(C.run_dir
 seen=""
 while true; do
   sleep "${WATCH_INTERVAL:-240}"
-  if [ -e "benchmarks/paper/models/$RUN.json" ]; then  # published: its record replaces the trace
+  first=$(ls "$folder"/rl_model_*_steps.zip 2>/dev/null | sort -V | head -n 1)
+  # published: its record replaces the trace (a record older than this training, e.g. a run trained again, is not)
+  if [ -n "$first" ] && [ "benchmarks/paper/models/$RUN.json" -nt "$first" ]; then
     echo "$RUN is published; stopping"; exit 0
   fi
   latest=$(ls "$folder"/rl_model_*_steps.zip 2>/dev/null | sort -V | tail -n 1)
