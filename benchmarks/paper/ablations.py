@@ -43,6 +43,9 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --grid-only
 
+Every row trained before the presets took ``bf16: auto`` trained in float32 (its config.yml has no bf16 key); on a CPU
+with bf16 matrix instructions such a row trained again today autocasts to bf16, unless ``-params bf16:False``.
+
 A row with ``start`` goes on from that row's finished run (common.start_from: its folder is copied, the row's
 ``-params`` written into the copy's config.yml, so ``n48_buffer_1_5M`` resumes n48's 1M checkpoint with a larger
 replay buffer, grown from n48's); the table takes its first checkpoints' rows from that row's.
