@@ -16,7 +16,8 @@ run on the same buffer:
 Then training throughput under the paper's schedule (12 envs, 100-step episodes, 4 rounds per 100
 transitions, batch 1024, on ForagingSemiClustered-v0) and the projected wall time of the paper-scale run
 (35,000 episodes x 100 steps = 3.5M transitions = 140,000 rounds). FLOPs of a round are counted with
-``torch.utils.flop_counter``; the fraction of peak uses a large float32 matmul measured in the same run.
+``torch.utils.flop_counter``; the fraction of peak uses a large float32 matmul measured in the same run, and the
+results also give a bf16 one's rate and the round's floor at each (its FLOPs alone at that peak).
 Without ``--quick`` it also trains the small test world with float32 and with bf16 (same seeds) to see whether
 bf16 changes learning. Writes benchmarks/results/maac_update.{csv,md}.
 """
@@ -70,8 +71,8 @@ def median_ms(fn, rounds: int, warmup: int = 3) -> tuple[float, float]:
     return statistics.median(times) * 1e3, min(times) * 1e3
 
 
-def matmul_peak_gflops() -> float:
-    a, b = th.randn(2048, 2048), th.randn(2048, 2048)
+def matmul_peak_gflops(dtype: th.dtype = th.float32) -> float:
+    a, b = th.randn(2048, 2048, dtype=dtype), th.randn(2048, 2048, dtype=dtype)
     ms, best = median_ms(lambda: a @ b, 20)
     return 2 * 2048**3 / (best * 1e-3) / 1e9
 
@@ -158,6 +159,7 @@ def main() -> None:
     from benchmarks.loop_reference import LoopMAAC
 
     peak = matmul_peak_gflops()
+    peak_bf16 = matmul_peak_gflops(th.bfloat16)  # emulated (slow) where the CPU has no bf16 matrix instructions
     model = make_model(args.buffer_size)
     fill_buffer(model, args.buffer_size)
     from maac_sb3.common.perf import flush_denormals, keep_freed_memory
@@ -216,7 +218,9 @@ def main() -> None:
         f"`{command}` on {cpu_name()}, {args.threads} torch threads, torch {th.__version__}, no GPU; "
         f"buffer of {args.buffer_size:,} transitions; batch 1024, 6 agents, obs 50, 5 actions, hidden 128, 4 heads.",
         f"One round = {flops / 1e9:.2f} GFLOP (torch.utils.flop_counter); float32 matmul peak measured in the same "
-        f"run: {peak:.0f} GFLOP/s. Median of {args.rounds} rounds. bf16 hardware: {bf16_hardware()}. Load average "
+        f"run: {peak:.0f} GFLOP/s; bf16: {peak_bf16:.0f} GFLOP/s, at which a round's FLOPs alone take "
+        f"{flops / peak_bf16 / 1e6:.1f} ms (float32: {flops / peak / 1e6:.1f} ms). Median of {args.rounds} rounds. "
+        f"bf16 hardware: {bf16_hardware()}. Load average "
         f"before the run: {load_before}.",
         "",
         "| row | median ms | min ms | GFLOP/s | of peak | note |",
