@@ -22,7 +22,9 @@ while true; do
   fi
   latest=$(ls "$folder"/rl_model_*_steps.zip 2>/dev/null | sort -V | tail -n 1)
   [ -n "$latest" ] && [ "$latest" != "$seen" ] || continue
-  [ $(( $(date +%s) - $(stat -c %Y "$latest") )) -gt 60 ] || continue  # written whole
+  age=$(( $(date +%s) - $(stat -c %Y "$latest") ))
+  # written whole: wait out its first minute here (skipping to the next wake-up can lock onto the checkpoints' period)
+  [ "$age" -gt 60 ] || sleep $(( 61 - age ))
   steps=${latest##*rl_model_}; steps=${steps%_steps.zip}
   validated=$(tail -n 1 "$folder/validation.csv" 2>/dev/null | cut -d, -f1)
   # the checkpoint is saved before its validation runs: wait for its row (paper runs validate at every checkpoint)
