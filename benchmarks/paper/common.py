@@ -524,7 +524,11 @@ SELECTIONS = ("best", "last")  # a MAAC run's model: its best checkpoint on the 
 
 def selected_mark(name: str, which: str) -> int | None:
     """The transitions of a committed MAAC run's ``which`` model: its best on validation (the committed validation
-    scores; the earliest of equals) or its last snapshot. None without the record."""
+    scores; the earliest of equals) or its last snapshot. None without the record, and None where the run is being
+    trained again over its published record (a progress.json beside <name>.json): the snapshots so far are the new
+    run's, so the published run keeps its own record (a run committed before snapshots: its zip as its last)."""
+    if available(name) and progress_path(name).exists():
+        return None
     if which == "best":
         rows = validation_of(name)
         return max(rows, key=lambda r: (r["collected"], -r["transitions"]))["transitions"] if rows else None

@@ -220,6 +220,23 @@ def test_a_run_without_validation_has_no_best_and_its_zip_is_its_last(tmp_path, 
     assert C.seed_runs("maac_semi") == []  # no model committed
 
 
+def test_a_run_trained_again_over_its_published_record_keeps_that_record_until_it_is_published(tmp_path, monkeypatch):
+    """maac_clustered trained again under a new preset: its published zip (no snapshots) stays its last model while the
+    new run's snapshots and progress.json accumulate beside it; the experiments never mix the two runs."""
+    monkeypatch.setattr(C, "MODELS", tmp_path)
+    (tmp_path / "maac_clustered.zip").write_bytes(b"")
+    (tmp_path / "maac_clustered.json").write_text("{}")
+    (tmp_path / "maac_clustered").mkdir()
+    (tmp_path / "maac_clustered" / "100000.pt").write_bytes(b"")
+    (tmp_path / "maac_clustered" / "progress.json").write_text(json.dumps({"in_progress": True, "validation": [
+        {"transitions": 100_000, "collected": 5.0, "collected_ci95": 1.0}]}))
+    assert C.selected_mark("maac_clustered", "last") is None and C.selected_mark("maac_clustered", "best") is None
+    assert C.selected_model("maac_clustered", "last") == tmp_path / "maac_clustered.zip"
+    assert C.selected_model("maac_clustered:sampled", "best") is None
+    (tmp_path / "maac_clustered" / "progress.json").unlink()  # published: its record replaces the trace
+    assert C.selected_mark("maac_clustered", "last") == 100_000
+
+
 def test_best_on_validation_is_evaluated_from_its_committed_snapshot(tmp_path, monkeypatch):
     import shutil
 
