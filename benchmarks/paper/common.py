@@ -375,7 +375,11 @@ def snapshot_path(name: str, mark: int) -> Path:
 
 
 def snapshot_marks(name: str) -> list[int]:
-    """The transitions of a paper run's committed policy snapshots, oldest first."""
+    """The transitions of a paper run's committed policy snapshots, oldest first; none where the run is being trained
+    again over its published record (a progress.json beside <name>.json): those snapshots are the new run's, not the
+    record's, so until it is published the record stands alone (a run committed before snapshots: its zip)."""
+    if available(name) and progress_path(name).exists():
+        return []
     return sorted(int(p.stem) for p in (MODELS / base_name(name)).glob("*.pt") if p.stem.isdigit())
 
 
@@ -524,11 +528,7 @@ SELECTIONS = ("best", "last")  # a MAAC run's model: its best checkpoint on the 
 
 def selected_mark(name: str, which: str) -> int | None:
     """The transitions of a committed MAAC run's ``which`` model: its best on validation (the committed validation
-    scores; the earliest of equals) or its last snapshot. None without the record, and None where the run is being
-    trained again over its published record (a progress.json beside <name>.json): the snapshots so far are the new
-    run's, so the published run keeps its own record (a run committed before snapshots: its zip as its last)."""
-    if available(name) and progress_path(name).exists():
-        return None
+    scores; the earliest of equals) or its last snapshot. None without the record."""
     if which == "best":
         rows = validation_of(name)
         return max(rows, key=lambda r: (r["collected"], -r["transitions"]))["transitions"] if rows else None
@@ -540,7 +540,7 @@ def selected_model(name: str, which: str) -> Path | None:
     """What ``which`` (best on validation or last) of a committed MAAC run is: the selected mark's policy snapshot,
     or for a run committed before snapshots its zip as its last model (and no best); None without one."""
     mark = selected_mark(name, which)
-    if mark is not None and snapshot_path(name, mark).exists():
+    if mark is not None and mark in snapshot_marks(name):
         return snapshot_path(name, mark)
     return model_path(name) if which == "last" and available(name) else None
 

@@ -93,17 +93,22 @@ def load_average() -> tuple[float, float, float]:
     return tuple(round(x, 2) for x in os.getloadavg())
 
 
+def _cpu_bf16_flags() -> list[str] | None:
+    """The CPU's bf16 matrix-instruction flags (``_bf16_flags``), None where its flags cannot be read."""
+    flags = _cpuinfo().get("flags")
+    return None if flags is None else _bf16_flags(set(flags.split()))
+
+
 @functools.lru_cache(maxsize=1)
 def has_bf16_matmul() -> bool:
     """Whether the CPU has bf16 matrix instructions (``amx_bf16`` or ``avx512_bf16``), where bf16 autocast is faster
     than float32 (``MAAC(bf16="auto")``); False where the CPU's flags cannot be read."""
-    return bool(_bf16_flags(set((_cpuinfo().get("flags") or "").split())))
+    return bool(_cpu_bf16_flags())
 
 
 def bf16_hardware() -> str:
     """Which bf16 matrix instructions the CPU has (without them torch emulates bf16 matmuls, slower than float32)."""
-    flags = _cpuinfo().get("flags")
-    if flags is None:
+    found = _cpu_bf16_flags()
+    if found is None:
         return "unknown"
-    found = _bf16_flags(set(flags.split()))
     return ", ".join(found) if found else "none (no amx_bf16 or avx512_bf16: bf16 matmuls are emulated)"
