@@ -1,6 +1,7 @@
 """Where a MAAC update round's time goes, and the floor its matmuls set at the round's own shapes.
 
-    python benchmarks/maac_round_profile.py [--rounds 20] [--threads 2] [--buffer-size 100000]
+    python benchmarks/maac_round_profile.py [--rounds 20] [--threads 2] [--buffer-size 100000] [--bf16]
+        [--name maac_round_profile]
 
 The round is ``MAAC.update_round`` on the paper's sizes (benchmarks/maac_update.py's model and buffer). Two
 measurements, in one process:
@@ -13,9 +14,11 @@ measurements, in one process:
 * **the matmul floor**: every matrix product of one round, by its shapes (recorded by the profiler), timed alone
   in a loop (median over repeats, inputs in cache), summed over the round. That is what the round's matmuls cost
   if nothing else ran: no round of these semantics at these shapes on this machine with torch's matmuls can be
-  faster, and the element-wise traffic comes on top.
+  faster, and the element-wise traffic comes on top. Each product is timed in the dtype it ran in (``--bf16``:
+  the round under ``MAAC(bf16=True)``'s autocast, whose forward products and their gradients run in bfloat16).
 
-Writes benchmarks/results/maac_round_profile.md. Measure on a quiet machine (pause any training run).
+Writes benchmarks/results/NAME.md (``--name``, default maac_round_profile, with ``--bf16``
+maac_round_profile_bf16). Measure on a quiet machine (pause any training run).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from benchmarks.maac_update import fill_buffer, make_model, matmul_peak_gflops, 
 from maac_sb3.common.machine import cpu_name, load_average
 
 ROOT = Path(__file__).resolve().parent.parent
-OUT = ROOT / "benchmarks" / "results" / "maac_round_profile.md"
+RESULTS = ROOT / "benchmarks" / "results"
 
 MATMUL = {"aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm", "aten::addbmm", "aten::matmul", "aten::linear",
           "aten::_addmm_activation"}
@@ -52,7 +55,8 @@ def family(name: str) -> str:
 
 
 def profile(model, rounds: int):
-    """Self CPU time per family (ms per round), operator calls per round, and one round's matmul shapes."""
+    """Self CPU time per family (ms per round), operator calls per round, and one round's matmuls by shapes and
+    dtype."""
     from torch.profiler import ProfilerActivity, profile as torch_profile
 
     data = [model.replay_buffer.sample(model.batch_size) for _ in range(rounds)]
@@ -62,17 +66,21 @@ def profile(model, rounds: int):
             model.update_round(d)
     wall = (time.perf_counter() - t0) * 1e3 / rounds
     by_family, calls, shapes = Counter(), 0, Counter()
-    for e in prof.key_averages(group_by_input_shape=True):
+    for e in prof.key_averages():
         by_family[family(e.key)] += e.self_cpu_time_total / 1e3 / rounds
         calls += e.count
-        if e.key in ("aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm") and e.input_shapes:
-            shapes[(e.key, tuple(tuple(s) for s in e.input_shapes))] += e.count / rounds
+    for e in prof.events():
+        if e.name in ("aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm") and e.input_shapes:
+            dtype = next((d for d in e.input_dtypes if d), "float")
+            shapes[(e.name, tuple(tuple(s) for s in e.input_shapes), dtype)] += 1 / rounds
     return wall, dict(by_family), calls / rounds, shapes
 
 
-def isolated_ms(op: str, shapes: tuple, repeats: int = 50) -> float:
-    """One matrix product of these shapes on its own (median ms, inputs in cache)."""
-    ins = [th.randn(*s) if len(s) else th.tensor(1.0) for s in shapes]
+def isolated_ms(op: str, shapes: tuple, dtype: str = "float", repeats: int = 50) -> float:
+    """One matrix product of these shapes and this dtype (the profiler's name: float, c10::BFloat16) on its own
+    (median ms, inputs in cache)."""
+    dt = th.bfloat16 if "BFloat16" in dtype else th.float32
+    ins = [th.randn(*s, dtype=dt) if len(s) else th.tensor(1.0, dtype=dt) for s in shapes]
     if op == "aten::mm":
         fn = lambda: th.mm(ins[0], ins[1])  # noqa: E731
     elif op == "aten::bmm":
@@ -89,12 +97,15 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=20)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--buffer-size", type=int, default=100_000)
+    p.add_argument("--bf16", action="store_true", help="profile the round under MAAC(bf16=True)'s autocast")
+    p.add_argument("--name", default=None, help="results file name (default maac_round_profile[_bf16])")
     args = p.parse_args()
+    name = args.name or ("maac_round_profile_bf16" if args.bf16 else "maac_round_profile")
     th.set_num_threads(args.threads)
     load_before = load_average()
     from maac_sb3.common.perf import flush_denormals, keep_freed_memory
 
-    model = make_model(args.buffer_size)
+    model = make_model(args.buffer_size, bf16=args.bf16)
     fill_buffer(model, args.buffer_size)
     keep_freed_memory()
     flush_denormals()
@@ -104,13 +115,17 @@ def main() -> None:
     floor = {key: isolated_ms(*key) * n for key, n in shapes.items()}
     floor_ms = sum(floor.values())
     peak = matmul_peak_gflops()
-    flops = sum(2 * n * _mm_flops(op, s) for (op, s), n in shapes.items())
+    peak_bf16 = matmul_peak_gflops(th.bfloat16) if args.bf16 else None
+    flops = sum(2 * n * _mm_flops(op, s) for (op, s, _), n in shapes.items())
+    n_bf16 = sum(n for (_, _, d), n in shapes.items() if "BFloat16" in d)
     accounted = sum(by_family.values())
     lines = ["# MAAC update round: where the time goes", "",
              f"`python benchmarks/maac_round_profile.py --rounds {args.rounds} --threads {args.threads} "
-             f"--buffer-size {args.buffer_size}` on {cpu_name()}, {args.threads} torch threads, torch "
+             f"--buffer-size {args.buffer_size}{' --bf16' if args.bf16 else ''}` on {cpu_name()}, "
+             f"{args.threads} torch threads, torch "
              f"{th.__version__}; batch {model.batch_size}, {model.n_agents} agents. Load average before the run: "
-             f"{load_before}.", "",
+             f"{load_before}." + (" The round runs under bf16 autocast (`MAAC(bf16=True)`)." if args.bf16 else ""),
+             "",
              f"An unprofiled round: **{plain_ms:.1f} ms** median ({plain_min:.1f} min) over {args.rounds} rounds; "
              f"profiled: {wall:.1f} ms, {calls:.0f} operator calls per round.", "",
              "| per round, profiled | ms | of the profiled round |", "|---|---:|---:|"]
@@ -119,17 +134,19 @@ def main() -> None:
     lines.append(f"| not in any operator (Python, numba's attention kernels, dispatch) | {wall - accounted:.1f} | "
                  f"{100 * (wall - accounted) / wall:.0f} % |")
     lines += ["", f"The matmul floor: the round's {sum(shapes.values()):.0f} matrix products "
-              f"({flops / 1e9:.2f} GFLOP of the round's matmuls) timed alone at their own shapes sum to "
-              f"**{floor_ms:.1f} ms** ({flops / floor_ms / 1e6:.0f} GFLOP/s; a 2048² float32 product reaches "
-              f"{peak:.0f} GFLOP/s in the same run). The costliest shapes:", "",
-              "| operator | input shapes | per round | alone, ms each | ms per round |", "|---|---|---:|---:|---:|"]
-    for (op, s), ms in sorted(floor.items(), key=lambda kv: -kv[1])[:12]:
-        n = shapes[(op, s)]
+              f"({flops / 1e9:.2f} GFLOP of the round's matmuls; {n_bf16:.0f} of them in bf16) timed alone at their "
+              f"own shapes and dtypes sum to **{floor_ms:.1f} ms** ({flops / floor_ms / 1e6:.0f} GFLOP/s; a 2048² "
+              f"float32 product reaches {peak:.0f} GFLOP/s in the same run"
+              + (f", a bf16 one {peak_bf16:.0f}" if peak_bf16 else "") + "). The costliest shapes:", "",
+              "| operator | input shapes | dtype | per round | alone, ms each | ms per round |",
+              "|---|---|---|---:|---:|---:|"]
+    for (op, s, d), ms in sorted(floor.items(), key=lambda kv: -kv[1])[:12]:
+        n = shapes[(op, s, d)]
         shown = " · ".join("x".join(map(str, x)) for x in s if x)
-        lines.append(f"| {op} | {shown} | {n:g} | {ms / n:.3f} | {ms:.2f} |")
+        lines.append(f"| {op} | {shown} | {d.replace('c10::', '')} | {n:g} | {ms / n:.3f} | {ms:.2f} |")
     lines += ["", "Reading it: a round of these semantics cannot run faster than its matmul floor plus the "
               "element-wise passes it needs; the rows above say how much of today's round each part is."]
-    OUT.write_text("\n".join(lines) + "\n")
+    (RESULTS / f"{name}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

@@ -1,6 +1,6 @@
 """What the speed work on MAAC's update round bought, part by part, measured in one run.
 
-    python benchmarks/maac_update_parts.py [--against REV] [--rounds 40] [--out NAME.md]
+    python benchmarks/maac_update_parts.py [--against REV] [--rounds 40] [--out NAME.md] [--bf16]
 
 * the critic's attention core alone, on the paper's shapes (6 agents, batch 1024, 4 heads of 32): torch
   operators (``attention_torch``) against the fused numba kernels (``attention``), forward without gradients,
@@ -10,6 +10,9 @@
 * the whole round (1M-transition buffer, as ``benchmarks/maac_update.py`` times it) of this checkout against
   the code at git revision ``--against`` (default: the commit before the fused attention), in alternating fresh
   processes, twice each: the honest before-and-after on the same machine at the same time.
+
+``--bf16`` measures all of it under ``MAAC(bf16=True)``'s autocast: the attention core on bf16 projections (the
+fused kernels then run on float32 copies) and both rounds in bf16.
 
 Writes benchmarks/results/maac_update_parts.md. Time it on a quiet machine (pause a training run first).
 """
@@ -36,7 +39,7 @@ th.set_num_threads(2)
 from benchmarks.maac_update import make_model, fill_buffer, median_ms
 import maac_sb3
 assert maac_sb3.__file__.startswith(root), maac_sb3.__file__
-model = make_model(int(sys.argv[3]))
+model = make_model(int(sys.argv[3]), **({"bf16": True} if sys.argv[5] == "1" else {}))
 fill_buffer(model, int(sys.argv[3]))
 from maac_sb3.common import perf
 if malloc and hasattr(perf, "keep_freed_memory"):
@@ -52,15 +55,18 @@ print(f"RESULT {med:.2f} {best:.2f} {faults:.1f}")
 """
 
 
-def fresh_round(root: Path, malloc: bool, buffer: int, rounds: int) -> tuple[float, float, float]:
+def fresh_round(root: Path, malloc: bool, buffer: int, rounds: int, bf16: bool = False
+                ) -> tuple[float, float, float]:
     """One round's timing in a fresh interpreter on the code of checkout ``root``."""
-    out = run_in(root, ROUND, str(root), "1" if malloc else "0", str(buffer), str(rounds))
+    out = run_in(root, ROUND, str(root), "1" if malloc else "0", str(buffer), str(rounds), "1" if bf16 else "0")
     line = next(x for x in out.splitlines() if x.startswith("RESULT"))
     med, best, faults = map(float, line.split()[1:])
     return med, best, faults
 
 
-def attention_rows(repeats: int = 30) -> list[tuple[str, float, float]]:
+def attention_rows(repeats: int = 30, bf16: bool = False) -> list[tuple[str, float, float]]:
+    import contextlib
+
     import torch as th
 
     from maac_sb3.maac.attention import attention, attention_torch
@@ -68,8 +74,10 @@ def attention_rows(repeats: int = 30) -> list[tuple[str, float, float]]:
     th.set_num_threads(2)
     n, b, heads, hidden = 6, 1024, 4, 128
     mask = th.eye(n, dtype=th.bool).view(n, 1, 1, n)
-    q, k, v = (th.randn(n, b, hidden, requires_grad=True) for _ in range(3))
+    dtype = th.bfloat16 if bf16 else th.float32
+    q, k, v = (th.randn(n, b, hidden, dtype=dtype, requires_grad=True) for _ in range(3))
     grad_x = th.randn(n, b, hidden)
+    cast = (lambda: th.autocast("cpu", dtype=th.bfloat16)) if bf16 else contextlib.nullcontext
 
     def timed(fn) -> float:
         for _ in range(3):
@@ -85,11 +93,12 @@ def attention_rows(repeats: int = 30) -> list[tuple[str, float, float]]:
     for name, core in (("torch operators", lambda: attention_torch(q, k, v, heads, mask)),
                        ("fused numba kernels", lambda: attention(q, k, v, heads, mask))):
         def forward(core=core):
-            with th.no_grad():
+            with th.no_grad(), cast():
                 core()
 
         def both(core=core):
-            x, _, reg = core()
+            with cast():
+                x, _, reg = core()
             ((x * grad_x).sum() + reg).backward()
 
         rows.append((name, timed(forward), timed(both)))
@@ -101,23 +110,27 @@ def main() -> None:
     p.add_argument("--against", default=BEFORE, help=f"git revision to compare the round with (default {BEFORE})")
     p.add_argument("--rounds", type=int, default=40)
     p.add_argument("--buffer-size", type=int, default=1_000_000)
+    p.add_argument("--bf16", action="store_true", help="everything under MAAC(bf16=True)'s autocast")
     p.add_argument("--out", default="maac_update_parts.md", help="results file name in benchmarks/results/ (another "
                    "name keeps the committed comparison when measuring a later change)")
     args = p.parse_args()
     load = load_average()
-    att = attention_rows()
-    faults = {m: fresh_round(ROOT, m, 100_000, args.rounds) for m in (False, True)}
+    att = attention_rows(bf16=args.bf16)
+    faults = {m: fresh_round(ROOT, m, 100_000, args.rounds, args.bf16) for m in (False, True)}
     rounds: dict[str, list[tuple[float, float, float]]] = {"before": [], "after": []}
     with worktree(args.against) as old:
         for _ in range(2):
-            rounds["before"].append(fresh_round(old, True, args.buffer_size, args.rounds))
-            rounds["after"].append(fresh_round(ROOT, True, args.buffer_size, args.rounds))
+            rounds["before"].append(fresh_round(old, True, args.buffer_size, args.rounds, args.bf16))
+            rounds["after"].append(fresh_round(ROOT, True, args.buffer_size, args.rounds, args.bf16))
     rev = code_version()["commit"][:7]  # this checkout's HEAD, as every run's manifest records it
     lines = ["# MAAC update round: the speed work, part by part", "",
              f"`python benchmarks/maac_update_parts.py --against {args.against}"
-             f"{'' if args.out == 'maac_update_parts.md' else ' --out ' + args.out}` at {rev} on {cpu_name()}, 2 torch "
+             f"{'' if args.out == 'maac_update_parts.md' else ' --out ' + args.out}"
+             f"{' --buffer-size ' + str(args.buffer_size) if args.buffer_size != 1_000_000 else ''}"
+             f"{' --bf16' if args.bf16 else ''}` at {rev} on {cpu_name()}, 2 torch "
              f"threads; load average before the run {load}.", "",
-             "The critic's attention core alone (6 agents, batch 1024, 4 heads of 32), median of 30 calls:", "",
+             "The critic's attention core alone (6 agents, batch 1024, 4 heads of 32"
+             + (", bf16 projections under autocast" if args.bf16 else "") + "), median of 30 calls:", "",
              "| core | forward, no gradients (ms) | forward and backward (ms) |", "|---|---:|---:|"]
     lines += [f"| {name} | {fwd:.2f} | {both:.2f} |" for name, fwd, both in att]
     lines += ["", f"Page faults per update round (100k-transition buffer, {args.rounds} rounds, fresh processes): "

@@ -43,7 +43,30 @@ def test_maac_attention_dispatch():
     q = th.zeros(3, 4, 8)
     assert A.fused_available(q, q) and A.fused_available(q.double(), q.double())
     assert not A.fused_available(q, q.double())  # one dtype
-    assert not A.fused_available(q.bfloat16(), q.bfloat16())  # bf16 autocast takes the torch operators
+    assert not A.fused_available(q.bfloat16(), q.bfloat16())  # not in bf16 itself ...
+    assert A.fused_available(q.bfloat16(), q.bfloat16(), dtypes=(th.bfloat16,))
+
+
+def test_maac_attention_under_bf16_autocast_runs_the_kernels_in_float32():
+    """... but bf16 projections (CPU autocast) take the kernels on float32 copies: the float32 result of the
+    bf16-rounded inputs, and gradients in the inputs' bf16."""
+    q, k, v, grad_x = (t.detach().bfloat16() for t in _inputs(6, 64, 4, 32, th.float32, seed=5))
+    q, k, v = (t.requires_grad_() for t in (q, k, v))
+    mask = th.eye(6, dtype=th.bool).view(6, 1, 1, 6)
+    with th.autocast("cpu", dtype=th.bfloat16):
+        x, weights, logit_sq = A.attention(q, k, v, 4, mask)
+    assert x.dtype == weights.dtype == th.float32
+    grads = th.autograd.grad((x * grad_x.float()).sum() + logit_sq, (q, k, v))
+    assert all(g.dtype == th.bfloat16 for g in grads)
+    q32, k32, v32 = (t.detach().float().requires_grad_() for t in (q, k, v))
+    x32, w32, r32 = A.attention_torch(q32, k32, v32, 4, mask)
+    g32 = th.autograd.grad((x32 * grad_x.float()).sum() + r32, (q32, k32, v32))
+    tol = {"rtol": 1e-4, "atol": 1e-5}
+    th.testing.assert_close(x, x32, **tol)
+    th.testing.assert_close(weights, w32, **tol)
+    th.testing.assert_close(logit_sq, r32, **tol)
+    for a, b in zip(grads, g32):
+        th.testing.assert_close(a, b.bfloat16())  # the float32 gradient, rounded once to bf16
 
 
 def test_maac_parallel_attention_kernels_equal_the_serial_ones():
