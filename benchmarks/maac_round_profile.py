@@ -69,8 +69,11 @@ def profile(model, rounds: int):
     for e in prof.key_averages():
         by_family[family(e.key)] += e.self_cpu_time_total / 1e3 / rounds
         calls += e.count
+    products = ("aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm")
     for e in prof.events():
-        if e.name in ("aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm") and e.input_shapes:
+        # under autocast the product the code calls (float32 inputs) casts them and calls the bf16 product inside
+        # it: only the innermost one computes
+        if e.name in products and e.input_shapes and not any(c.name in products for c in e.cpu_children):
             dtype = next((d for d in e.input_dtypes if d), "float")
             shapes[(e.name, tuple(tuple(s) for s in e.input_shapes), dtype)] += 1 / rounds
     return wall, dict(by_family), calls / rounds, shapes
@@ -100,7 +103,7 @@ def main() -> None:
     p.add_argument("--bf16", action="store_true", help="profile the round under MAAC(bf16=True)'s autocast")
     p.add_argument("--name", default=None, help="results file name (default maac_round_profile[_bf16])")
     args = p.parse_args()
-    name = args.name or ("maac_round_profile_bf16" if args.bf16 else "maac_round_profile")
+    out_name = args.name or ("maac_round_profile_bf16" if args.bf16 else "maac_round_profile")
     th.set_num_threads(args.threads)
     load_before = load_average()
     from maac_sb3.common.perf import flush_denormals, keep_freed_memory
@@ -146,7 +149,7 @@ def main() -> None:
         lines.append(f"| {op} | {shown} | {d.replace('c10::', '')} | {n:g} | {ms / n:.3f} | {ms:.2f} |")
     lines += ["", "Reading it: a round of these semantics cannot run faster than its matmul floor plus the "
               "element-wise passes it needs; the rows above say how much of today's round each part is."]
-    (RESULTS / f"{name}.md").write_text("\n".join(lines) + "\n")
+    (RESULTS / f"{out_name}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
