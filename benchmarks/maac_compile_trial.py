@@ -17,27 +17,15 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import statistics
 import time
 from pathlib import Path
 
 import torch as th
 
-from benchmarks.maac_update import fill_buffer, make_model
+from benchmarks.maac_update import fill_buffer, make_model, median_ms
 from maac_sb3.common.machine import cpu_name, load_average
 
 RESULTS = Path(__file__).resolve().parent / "results"
-
-
-def median_ms(fn, calls: int, warmup: int = 5) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(calls):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times) * 1e3
 
 
 def main() -> None:
@@ -66,17 +54,19 @@ def main() -> None:
         critic.optimizer.zero_grad(set_to_none=True)
         loss.backward()
 
-    rows = [("eager, fused numba attention (training's)", median_ms(lambda: step(critic.forward), args.calls))]
+    def timed(forward) -> float:
+        return median_ms(lambda: step(forward), args.calls, warmup=5)[0]
+
+    rows = [("eager, fused numba attention (training's)", timed(critic.forward))]
     fused = P.attention
     P.attention = A.attention_torch
     try:
-        rows.append(("eager, attention in torch operators", median_ms(lambda: step(critic.forward), args.calls)))
+        rows.append(("eager, attention in torch operators", timed(critic.forward)))
         compiled = th.compile(critic.forward, dynamic=False)
         t0 = time.perf_counter()
         step(compiled)
         compile_s = time.perf_counter() - t0
-        rows.append(("torch.compile (inductor), attention in torch operators",
-                     median_ms(lambda: step(compiled), args.calls)))
+        rows.append(("torch.compile (inductor), attention in torch operators", timed(compiled)))
     finally:
         P.attention = fused
     name = "maac_compile_trial_bf16" if args.bf16 else "maac_compile_trial"

@@ -12,8 +12,9 @@ and for logging).
 Same numbers as the torch formulation to float round-off (tests/maac/test_maac_critic.py compares both, and the
 loop reference, in float64). Used for float32 and float64 tensors on CPU. Under bf16 autocast on CPU the
 projections come in bfloat16: the kernels then run on float32 copies of them (3 MB each at the paper's sizes),
-faster than torch's bf16 formulation and more precise; the next linear map casts the result back. Other devices
-take :func:`attention_torch`.
+more precise than torch's bf16 formulation, as fast forward and about 20 % faster forward and backward
+(benchmarks/results/maac_update_parts_bf16.md); autocast casts the float32 result for the next product. Other
+devices, and bf16 tensors outside autocast, take :func:`attention_torch`.
 """
 
 from __future__ import annotations
@@ -239,7 +240,8 @@ def attention_torch(queries: th.Tensor, keys: th.Tensor, values: th.Tensor, head
 
 
 def fused_available(*tensors: th.Tensor, dtypes: tuple[th.dtype, ...] = (th.float32, th.float64)) -> bool:
-    """The numba kernels serve CPU tensors of one dtype, float32 or float64."""
+    """Whether the numba kernels serve these tensors: on CPU, of one dtype, one of ``dtypes`` (by default the
+    kernels' own, float32 and float64)."""
     return (all(t.device.type == "cpu" for t in tensors) and len({t.dtype for t in tensors}) == 1
             and tensors[0].dtype in dtypes)
 
@@ -255,6 +257,6 @@ def attention(queries: th.Tensor, keys: th.Tensor, values: th.Tensor, heads: int
     """
     if fused_available(queries, keys, values):
         return _FusedAttention.apply(queries, keys, values, heads)
-    if fused_available(queries, keys, values, dtypes=(th.bfloat16, th.float16)):  # CPU autocast
+    if th.is_autocast_enabled("cpu") and fused_available(queries, keys, values, dtypes=(th.bfloat16, th.float16)):
         return _FusedAttention.apply(queries.float(), keys.float(), values.float(), heads)
     return attention_torch(queries, keys, values, heads, self_mask_j)

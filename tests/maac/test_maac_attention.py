@@ -2,7 +2,7 @@
 
 The critic tests (test_maac_critic.py) pin the whole critic, with the fused core, to the per-agent loop
 reference in float64; these pin the core alone, in float32 as training runs it and in float64, on shapes
-other than the paper's, and with the regulariser's gradient.
+other than the paper's, and with the regulariser's gradient, and under bf16 autocast (kernels on float32 copies).
 """
 
 import pytest
@@ -43,12 +43,15 @@ def test_maac_attention_dispatch():
     q = th.zeros(3, 4, 8)
     assert A.fused_available(q, q) and A.fused_available(q.double(), q.double())
     assert not A.fused_available(q, q.double())  # one dtype
-    assert not A.fused_available(q.bfloat16(), q.bfloat16())  # not in bf16 itself ...
+    assert not A.fused_available(q.bfloat16(), q.bfloat16())  # the kernels are float32 and float64
     assert A.fused_available(q.bfloat16(), q.bfloat16(), dtypes=(th.bfloat16,))
+    mask = th.eye(3, dtype=th.bool).view(3, 1, 1, 3)
+    x, _, _ = A.attention(q.bfloat16(), q.bfloat16(), q.bfloat16(), 2, mask)
+    assert x.dtype == th.bfloat16  # bf16 outside autocast: torch's operators, in bf16
 
 
 def test_maac_attention_under_bf16_autocast_runs_the_kernels_in_float32():
-    """... but bf16 projections (CPU autocast) take the kernels on float32 copies: the float32 result of the
+    """Under CPU autocast the bf16 projections take the kernels on float32 copies: the float32 result of the
     bf16-rounded inputs, and gradients in the inputs' bf16."""
     q, k, v, grad_x = (t.detach().bfloat16() for t in _inputs(6, 64, 4, 32, th.float32, seed=5))
     q, k, v = (t.requires_grad_() for t in (q, k, v))

@@ -1,4 +1,4 @@
-"""flush_denormals reaches every torch thread: denormal inputs count as zero in a multi-threaded matmul."""
+"""flush_denormals reaches every torch thread: denormal inputs count as zero in a multi-threaded matmul; bf16."""
 
 import torch as th
 
@@ -48,3 +48,18 @@ def test_maac_bf16_auto_follows_the_cpus_bf16_matrix_instructions(monkeypatch):
     assert small_model(bf16=True).bf16_active and not small_model().bf16_active
     with pytest.raises(ValueError, match=r"MAAC.bf16='yes' is not allowed: True, False or 'auto'"):
         small_model(bf16="yes")
+
+
+def test_maac_bf16_update_round_runs_end_to_end():
+    """A whole update round under bf16 autocast (the attention's float32 kernels between bf16 products): finite
+    losses and gradients, every critic and actor parameter moved, and the parameters stay float32."""
+    from tests.maac.helpers import fill_buffer, small_model
+
+    model = small_model(bf16=True, batch_size=32)
+    fill_buffer(model)
+    before = [p.detach().clone() for p in (*model.critic.parameters(), *model.actor.parameters())]
+    stats = model.update_round(model.replay_buffer.sample(model.batch_size))
+    assert all(th.isfinite(th.tensor(v)) for v in stats.values())
+    after = [*model.critic.parameters(), *model.actor.parameters()]
+    assert all(p.dtype == th.float32 and th.isfinite(p.grad).all() for p in after)
+    assert all(not th.equal(b, p) for b, p in zip(before, after))
