@@ -62,10 +62,11 @@ RUN_LIST = [
     # Seeds 3 and up, not 1 and 2: the grid's n48_s1/_s2 (the first 1M of a seed 1/2 run) were trained on another
     # machine whose folders are gone, and the same seed trained again here is another run (docs/results.md §5).
     # Seed 3's folder was lost at 1.84M, seed 4's at 2.1M and seed 6's at 2.9M (their snapshots stay committed under
-    # their names): each gives its best on validation from that trace; seed 5 is the second to reach the budget
+    # their names): each gives its best on validation from that trace; seed 5 is the second to reach the budget, and
+    # seed 7 is to be the third (the last rows' third seed)
     *(Run(f"maac_semi_s{k}", "maac", "ForagingSemiClustered-v0", f"35,000 episodes x 100 steps (paper), training "
           f"seed {k}", seed=k, folder=str(RUNS_REL / "seeds" / f"maac_semi_s{k}"), lost=k in (3, 4, 6))
-      for k in (3, 4, 5, 6)),
+      for k in (3, 4, 5, 6, 7)),
     Run("maac_random", "maac", "ForagingRandom-v0", "35,000 episodes x 100 steps (paper)"),
     Run("maac_clustered", "maac", "ForagingClustered-v0", "35,000 episodes x 100 steps (paper)"),
     Run("maac_blocks", "maac", BLOCKS_ID, "30,000 episodes x 100 steps (paper)"),

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from benchmarks.paper import common as C
 
 CONTROLLERS = ("CPFA", "DDSA")  # from the experiments' CSVs; MAAC's rows are measured here, over its training seeds
-MAAC_GROUP = "maac_semi"  # MAAC trained on semi-clustered, with its seed runs maac_semi_s3, _s4 (lost), _s5, _s6
+MAAC_GROUP = "maac_semi"  # MAAC trained on semi-clustered, with its seed runs maac_semi_s3, _s4, _s6 (lost), _s5, _s7
 PAPER = {"MAAC": "133.58 (+9.1 % / -11.3 %)", "CPFA": "73.89 (-21.9 % / -30.7 %)"}
 WHICH = C.WHICH
 FORAGER_SEEDS = 3  # what the README states holds over three training seeds

@@ -7,8 +7,8 @@
     python benchmarks/paper/reproduce.py --progress maac_semi_s3   # snapshots of a run still training, to commit
     benchmarks/paper/watch_progress.sh maac_semi_s5    # beside its training: --progress and a commit per 100k
 
-Runs: maac_semi (with training seeds 3 to 6: maac_semi_s3 and maac_semi_s4 were lost at 1.84M and 2.1M and give
-their best on validation from their committed traces; maac_semi_s5, maac_semi_s6), maac_random, maac_clustered,
+Runs: maac_semi (with training seeds 3 to 7: maac_semi_s3, _s4 and _s6 were lost at 1.84M, 2.1M and 2.9M and give
+their best on validation from their committed traces; maac_semi_s5, maac_semi_s7), maac_random, maac_clustered,
 maac_blocks
 (MAAC at the paper's scale, hours each on 2 cores; killed runs, and runs stopped with Ctrl-C before their budget,
 resume from their last checkpoint), cpfa_semi, cpfa_blocks (the full GA, minutes), ddsa. Training goes through

@@ -167,8 +167,8 @@ def test_trap_metrics_and_the_reactive_reference():
 def test_paper_runs_have_seed_runs_in_their_own_folders():
     seeds = [r for r in C.RUN_LIST if C.seed_group(r.name) == "maac_semi"]
     assert [(r.name, r.seed) for r in seeds] == [("maac_semi", 0), ("maac_semi_s3", 3), ("maac_semi_s4", 4),
-                                                  ("maac_semi_s5", 5), ("maac_semi_s6", 6)]
-    assert len({C.run_dir(r) for r in seeds}) == 5  # the zoo numbers runs per env: each seed needs its own -f
+                                                  ("maac_semi_s5", 5), ("maac_semi_s6", 6), ("maac_semi_s7", 7)]
+    assert len({C.run_dir(r) for r in seeds}) == 6  # the zoo numbers runs per env: each seed needs its own -f
     assert all(r.env == "ForagingSemiClustered-v0" and r.budget is None for r in seeds)  # the preset's budget
 
 
