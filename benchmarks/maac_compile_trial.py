@@ -16,7 +16,6 @@ Writes benchmarks/results/maac_compile_trial[_bf16].md. Measure on a quiet machi
 from __future__ import annotations
 
 import argparse
-import contextlib
 import time
 from pathlib import Path
 
@@ -45,10 +44,8 @@ def main() -> None:
     flush_denormals()
     batch = model.prepare_batch(model.replay_buffer.sample(model.batch_size))
     critic = model.critic
-    cast = (lambda: th.autocast("cpu", dtype=th.bfloat16)) if args.bf16 else contextlib.nullcontext
-
     def step(forward) -> None:
-        with cast():
+        with model._autocast():  # the update's own: bf16 autocast under --bf16, nothing otherwise
             out = forward(batch.obs, batch.onehot, batch.moments)
         loss = out.q.float().square().mean() + out.attention_logit_sq.float()
         critic.optimizer.zero_grad(set_to_none=True)

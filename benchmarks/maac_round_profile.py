@@ -36,8 +36,8 @@ from maac_sb3.common.machine import cpu_name, load_average
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
 
-MATMUL = {"aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm", "aten::addbmm", "aten::matmul", "aten::linear",
-          "aten::_addmm_activation"}
+PRODUCTS = ("aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm")  # the kernels that compute; timed alone below
+MATMUL = {*PRODUCTS, "aten::addbmm", "aten::matmul", "aten::linear", "aten::_addmm_activation"}
 ADAM = {"aten::_fused_adam_", "aten::_fused_adamw_"}
 COPY = {"aten::copy_", "aten::fill_", "aten::zero_", "aten::zeros", "aten::empty", "aten::empty_strided",
         "aten::clone", "aten::contiguous", "aten::index", "aten::index_select", "aten::gather", "aten::cat",
@@ -69,11 +69,10 @@ def profile(model, rounds: int):
     for e in prof.key_averages():
         by_family[family(e.key)] += e.self_cpu_time_total / 1e3 / rounds
         calls += e.count
-    products = ("aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm")
     for e in prof.events():
         # under autocast the product the code calls (float32 inputs) casts them and calls the bf16 product inside
         # it: only the innermost one computes
-        if e.name in products and e.input_shapes and not any(c.name in products for c in e.cpu_children):
+        if e.name in PRODUCTS and e.input_shapes and not any(c.name in PRODUCTS for c in e.cpu_children):
             dtype = next((d for d in e.input_dtypes if d), "float")
             shapes[(e.name, tuple(tuple(s) for s in e.input_shapes), dtype)] += 1 / rounds
     return wall, dict(by_family), calls / rounds, shapes
