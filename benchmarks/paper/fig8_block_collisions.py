@@ -15,7 +15,7 @@ ENTRIES = [C.Entry("DDSA", "ddsa"), C.Entry("CPFA", "cpfa_blocks"), *C.maac_entr
 # the paper's colours (DDSA pink, CPFA blue, MAAC green)
 COLORS = {"DDSA": "tab:pink", "CPFA": "tab:blue", "MAAC": "tab:green", "MAAC sampled": "yellowgreen"}
 PAPER_FEWER = {"DDSA": 43.9, "CPFA": 50.93}
-MAAC_ROW = "MAAC, best on validation"  # the row the paper's comparison is made for
+MAAC_ROW = "MAAC, best on validation"
 
 
 def run(episodes: int = C.EPISODES) -> str:
@@ -31,8 +31,8 @@ def run(episodes: int = C.EPISODES) -> str:
             row[f"{key}_mean"], row[f"{key}_ci95"] = round(m, 2), round(h, 2)
         rows.append(row)
         lines.append(f"| {label} | " + " | ".join(C.pm_stat(r, metric) for metric in metrics.values()) + " |")
-    maac_row = MAAC_ROW if MAAC_ROW in res else "MAAC, last" if "MAAC, last" in res else None
-    if maac_row is not None:
+    # the paper's comparison is made for one model; both of MAAC's argmax rows are compared, the selected one first
+    for maac_row in [k for k in (MAAC_ROW, "MAAC, last") if k in res]:
         maac = C.stat(res[maac_row], metrics["block_collisions"])[0]
         for other, paper in PAPER_FEWER.items():
             if other in res:
@@ -41,6 +41,10 @@ def run(episodes: int = C.EPISODES) -> str:
                 word = "fewer" if fewer >= 0 else "more"
                 lines.append(f"\n{maac_row} has {abs(fewer):.1f} % {word} block collisions than {other} "
                              f"(paper: {paper} % fewer).")
+    # a controller that stops foraging also stops hitting blocks: contacts per resource collected, beside the totals
+    per = [f"{label} {C.stat(r, metrics['block_collisions'])[0] / c:.2f}" for label, r in res.items()
+           if (c := C.stat(r, metrics["collected"])[0]) > 0]
+    lines.append("\nBlock collisions per resource collected (means' ratio): " + ", ".join(per) + ".")
     C.write_csv(C.RESULTS / "fig8.csv", rows)
     lines += ["", "A block collision is counted once per contact, however many steps it lasts (the paper's rule)."]
     names = [n for e in ENTRIES for n in C.entry_runs(e)]
