@@ -29,6 +29,13 @@ BN_EPS = 1e-5  # nn.BatchNorm1d default
 BN_MOMENTUM = 0.1  # nn.BatchNorm1d default
 
 
+def matching(bias: th.Tensor, out: th.Tensor) -> th.Tensor:
+    """``bias`` in ``out``'s dtype, for an in-place add into ``out``: itself in float32; under bf16 autocast, where
+    the product is bf16, its bf16 copy (as autocast gives ``nn.Linear``). A float32 bias added in place into a bf16
+    output makes torch convert the whole output to float32 and back (two 3 MB copies per layer)."""
+    return bias if bias.dtype == out.dtype else bias.to(out.dtype)
+
+
 class AgentLinear(nn.Module):
     """N independent ``nn.Linear(in_features, out_features)`` layers, one per agent, applied in one call.
 
@@ -44,10 +51,11 @@ class AgentLinear(nn.Module):
 
     def forward(self, x: th.Tensor) -> th.Tensor:
         """``x`` (N, B, in) -> (N, B, out)."""
+        out = th.bmm(x, self.weight)
         if self.bias is None:
-            return th.bmm(x, self.weight)
+            return out
         # bmm then an in-place broadcast add: baddbmm first copies the expanded bias into its output, slower
-        return th.bmm(x, self.weight).add_(self.bias)
+        return out.add_(matching(self.bias, out))
 
 
 class BatchMoments(NamedTuple):
@@ -215,7 +223,8 @@ class AttentionCritic(nn.Module):
         # logits, softmax over the other agents and weighted values in one fused pass (maac_sb3/maac/attention.py)
         x, weights, logit_sq = attention(queries, keys, values, self.heads, self.self_mask_j)
         w1 = self.q_hidden.weight  # (N, 2H, H): rows [s_i | x_i]; two matmuls instead of a concatenation
-        hid = th.baddbmm(th.bmm(s, w1[:, :hidden]).add_(self.q_hidden.bias), x, w1[:, hidden:])
+        first = th.bmm(s, w1[:, :hidden])
+        hid = th.baddbmm(first.add_(matching(self.q_hidden.bias, first)), x, w1[:, hidden:])
         hid = F.leaky_relu(hid, inplace=True)
         all_q = self.q_out(hid)  # (N, B, A)
         q = (all_q * actions_onehot).sum(-1)

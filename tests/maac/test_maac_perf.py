@@ -63,3 +63,28 @@ def test_maac_bf16_update_round_runs_end_to_end():
     after = [*model.critic.parameters(), *model.actor.parameters()]
     assert all(p.dtype == th.float32 and th.isfinite(p.grad).all() for p in after)
     assert all(not th.equal(b, p) for b, p in zip(before, after))
+
+
+def test_maac_bf16_bias_add_stays_in_the_products_dtype():
+    """Under bf16 autocast a per-agent layer adds its bias in bf16 (the float32 bias added in place into a bf16
+    product made torch convert the whole product to float32 and back: two big copies per layer); in float32 the
+    parameter itself is added, so float32 rounds are unchanged. The bias still gets its float32 gradient."""
+    from torch.profiler import ProfilerActivity, profile
+
+    from maac_sb3.maac.policies import AgentLinear
+
+    th.manual_seed(0)
+    layer = AgentLinear(3, 8, 16)
+    x = th.randn(3, 64, 8)
+    assert th.equal(layer(x), th.bmm(x, layer.weight) + layer.bias)
+    with th.autocast("cpu", dtype=th.bfloat16):
+        with profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
+            out = layer(x)
+    assert out.dtype == th.bfloat16
+    expected = th.bmm(x.bfloat16(), layer.weight.bfloat16()) + layer.bias.bfloat16()
+    assert th.equal(out, expected)
+    big_copies = [e for e in prof.events() if e.name == "aten::copy_" and e.input_shapes
+                  and list(e.input_shapes[0]) == [3, 64, 16]]
+    assert not big_copies  # only the (small) weight and bias are cast, never the product
+    out.float().sum().backward()
+    assert layer.bias.grad.dtype == th.float32 and th.isfinite(layer.bias.grad).all()
