@@ -12,7 +12,7 @@
   processes, twice each: the honest before-and-after on the same machine at the same time.
 
 ``--bf16`` measures all of it under ``MAAC(bf16=True)``'s autocast: the attention core on bf16 projections (the
-fused kernels then run on float32 copies) and both rounds in bf16.
+fused kernels then run on their bf16 bits) and both rounds in bf16.
 
 Writes benchmarks/results/maac_update_parts.md. Time it on a quiet machine (pause a training run first).
 """

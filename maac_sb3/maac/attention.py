@@ -11,9 +11,10 @@ and for logging).
 
 Same numbers as the torch formulation to float round-off (tests/maac/test_maac_critic.py compares both, and the
 loop reference, in float64). Used for float32 and float64 tensors on CPU. Under bf16 autocast on CPU the
-projections come in bfloat16: the kernels then run on float32 copies of them (3 MB each at the paper's sizes),
-more precise than torch's bf16 formulation, as fast forward and about 20 % faster forward and backward
-(benchmarks/results/maac_update_parts_bf16.md); autocast casts the float32 result for the next product. Other
+projections come in bfloat16: the same kernels then read their bits row by row into float32 scratch and round the
+attended values and the gradients back to bf16 (:class:`_FusedAttentionBF16`): exactly the float32 kernels on
+float32 copies with the results cast afterwards, without the copies (3 MB each at the paper's sizes; the round
+-20 %, benchmarks/results/maac_bf16_trial_attention.md), and more precise than torch's bf16 formulation. Other
 devices, and bf16 tensors outside autocast, take :func:`attention_torch`.
 """
 
@@ -187,6 +188,105 @@ _forward_parallel = njit(parallel=True, **_OPTS)(_forward_chunks)
 _backward_parallel = njit(parallel=True, **_OPTS)(_backward_chunks)
 
 
+# bf16 projections (under CPU autocast) reach the kernels as their bits, uint16: each row is widened into float32
+# scratch (a bf16 is the upper half of a float32, so exactly), the float32 row code runs on it, and its results are
+# rounded back to bf16 to nearest even, as torch rounds. The same numbers as the float32 kernels on float32 copies
+# with the results cast to bf16 afterwards, without the copies: 3 MB arrays read and written in half the bytes.
+@njit(inline="always", **_OPTS)
+def _widen(src, bits, b):  # pragma: no cover - compiled
+    """Row b of ``src`` (N, B, H) bf16 bits into ``bits`` (N, 1, H), the bits of float32."""
+    for i in range(src.shape[0]):
+        for c in range(src.shape[2]):
+            bits[i, 0, c] = np.uint32(src[i, b, c]) << np.uint32(16)
+
+
+@njit(inline="always", **_OPTS)
+def _narrow(bits, dst, b):  # pragma: no cover - compiled
+    """``bits`` (N, 1, H), float32 bits, rounded to nearest even into row b of ``dst`` (N, B, H) bf16 bits."""
+    for i in range(dst.shape[0]):
+        for c in range(dst.shape[2]):
+            u = np.int64(bits[i, 0, c])
+            if (u & 0x7FFFFFFF) > 0x7F800000:  # NaN: a quiet NaN
+                dst[i, b, c] = np.uint16(0x7FC0)
+            else:
+                dst[i, b, c] = np.uint16((u + 0x7FFF + ((u >> 16) & 1)) >> 16)
+
+
+def _forward_bf16_chunks(q, k, v, heads, scale, x, weights, raw):  # pragma: no cover - compiled
+    """``_forward_chunks`` on bf16 bits: q, k, v, x (N, B, H) uint16; weights, raw (B, h, N, N) float32."""
+    n, b_total, hidden = q.shape
+    n_chunks = (b_total + ROWS - 1) // ROWS
+    part = np.zeros(n_chunks)
+    for c in prange(n_chunks):
+        bits = np.empty((4, n, 1, hidden), np.uint32)
+        f = bits.view(np.float32)
+        sq = 0.0
+        for b in range(c * ROWS, min(b_total, (c + 1) * ROWS)):
+            _widen(q, bits[0], b)
+            _widen(k, bits[1], b)
+            _widen(v, bits[2], b)
+            sq += _forward_row(f[0], f[1], f[2], heads, scale, f[3], weights[b:b + 1], raw[b:b + 1], 0)
+            _narrow(bits[3], x, b)
+        part[c] = sq
+    return part.sum()
+
+
+def _backward_bf16_chunks(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragma: no cover - compiled
+    """``_backward_chunks`` on bf16 bits: q, k, v, dx in and dq, dk, dv out (N, B, H) uint16."""
+    n, b_total, hidden = q.shape
+    n_chunks = (b_total + ROWS - 1) // ROWS
+    for c in prange(n_chunks):
+        g = np.empty((weights.shape[1], n), dtype=np.float32)
+        bits = np.empty((7, n, 1, hidden), np.uint32)
+        f = bits.view(np.float32)
+        for b in range(c * ROWS, min(b_total, (c + 1) * ROWS)):
+            _widen(q, bits[0], b)
+            _widen(k, bits[1], b)
+            _widen(v, bits[2], b)
+            _widen(dx, bits[3], b)
+            _backward_row(f[0], f[1], f[2], weights[b:b + 1], raw[b:b + 1], f[3], scale, reg, f[4], f[5], f[6], g, 0)
+            _narrow(bits[4], dq, b)
+            _narrow(bits[5], dk, b)
+            _narrow(bits[6], dv, b)
+
+
+_forward_bf16 = njit(parallel=True, **_OPTS)(_forward_bf16_chunks)
+_backward_bf16 = njit(parallel=True, **_OPTS)(_backward_bf16_chunks)
+
+
+def _bits(t: th.Tensor) -> np.ndarray:
+    """A contiguous bf16 tensor's memory as uint16 (numpy has no bfloat16)."""
+    return t.view(th.int16).numpy().view(np.uint16)
+
+
+class _FusedAttentionBF16(th.autograd.Function):
+    """The fused core on bf16 projections: bf16 attended values and gradients, float32 weights and regulariser."""
+
+    @staticmethod
+    def forward(ctx, queries, keys, values, heads):
+        q, k, v = (x.detach().contiguous() for x in (queries, keys, values))
+        n, b, hidden = q.shape
+        scale = 1.0 / math.sqrt(hidden // heads)
+        x = th.empty_like(q)
+        weights = th.empty(b, heads, n, n, dtype=th.float32)
+        raw = th.empty(b, heads, n, n, dtype=th.float32)
+        sq = _forward_bf16(_bits(q), _bits(k), _bits(v), heads, scale, _bits(x), weights.numpy(), raw.numpy())
+        ctx.save_for_backward(q, k, v, weights, raw)
+        ctx.scale, ctx.count = scale, b * (n - 1)
+        ctx.mark_non_differentiable(weights)
+        return x, weights, weights.new_tensor(sq / (b * (n - 1)))
+
+    @staticmethod
+    def backward(ctx, dx, _dweights, dlogit_sq):
+        q, k, v, weights, raw = ctx.saved_tensors
+        dx = th.zeros_like(q) if dx is None else dx.to(th.bfloat16).contiguous()
+        reg = 0.0 if dlogit_sq is None else float(dlogit_sq) / ctx.count
+        dq, dk, dv = th.empty_like(q), th.empty_like(k), th.empty_like(v)  # the kernels write every row
+        _backward_bf16(_bits(q), _bits(k), _bits(v), weights.numpy(), raw.numpy(), _bits(dx), ctx.scale, reg,
+                       _bits(dq), _bits(dk), _bits(dv))
+        return dq, dk, dv, None
+
+
 def _np(t: th.Tensor) -> np.ndarray:
     return t.detach().contiguous().numpy()
 
@@ -257,6 +357,8 @@ def attention(queries: th.Tensor, keys: th.Tensor, values: th.Tensor, heads: int
     """
     if fused_available(queries, keys, values):
         return _FusedAttention.apply(queries, keys, values, heads)
-    if th.is_autocast_enabled("cpu") and fused_available(queries, keys, values, dtypes=(th.bfloat16, th.float16)):
+    if th.is_autocast_enabled("cpu") and fused_available(queries, keys, values, dtypes=(th.bfloat16,)):
+        return _FusedAttentionBF16.apply(queries, keys, values, heads)
+    if th.is_autocast_enabled("cpu") and fused_available(queries, keys, values, dtypes=(th.float16,)):
         return _FusedAttention.apply(queries.float(), keys.float(), values.float(), heads)
     return attention_torch(queries, keys, values, heads, self_mask_j)

@@ -2,7 +2,7 @@
 
 The critic tests (test_maac_critic.py) pin the whole critic, with the fused core, to the per-agent loop
 reference in float64; these pin the core alone, in float32 as training runs it and in float64, on shapes
-other than the paper's, and with the regulariser's gradient, and under bf16 autocast (kernels on float32 copies).
+other than the paper's, and with the regulariser's gradient, and under bf16 autocast (kernels on the bf16 bits).
 """
 
 import pytest
@@ -50,26 +50,43 @@ def test_maac_attention_dispatch():
     assert x.dtype == th.bfloat16  # bf16 outside autocast: torch's operators, in bf16
 
 
-def test_maac_attention_under_bf16_autocast_runs_the_kernels_in_float32():
-    """Under CPU autocast the bf16 projections take the kernels on float32 copies: the float32 result of the
-    bf16-rounded inputs, and gradients in the inputs' bf16."""
-    q, k, v, grad_x = (t.detach().bfloat16() for t in _inputs(6, 64, 4, 32, th.float32, seed=5))
+def test_maac_attention_under_bf16_autocast_runs_the_kernels_on_the_bf16_bits():
+    """Under CPU autocast the bf16 projections take the kernels row by row through float32 scratch: exactly the
+    float32 kernels' result on float32 copies, rounded once to bf16 (outputs and gradients), the weights and the
+    regulariser in float32, and close to torch's float32 formulation."""
+    q, k, v, grad_x = (t.detach().bfloat16() for t in _inputs(6, 3 * A.ROWS + 5, 4, 32, th.float32, seed=5))
     q, k, v = (t.requires_grad_() for t in (q, k, v))
     mask = th.eye(6, dtype=th.bool).view(6, 1, 1, 6)
     with th.autocast("cpu", dtype=th.bfloat16):
         x, weights, logit_sq = A.attention(q, k, v, 4, mask)
-    assert x.dtype == weights.dtype == th.float32
-    grads = th.autograd.grad((x * grad_x.float()).sum() + logit_sq, (q, k, v))
+    assert x.dtype == th.bfloat16 and weights.dtype == logit_sq.dtype == th.float32
+    grads = th.autograd.grad((x.float() * grad_x.float()).sum() + 0.37 * logit_sq, (q, k, v))
     assert all(g.dtype == th.bfloat16 for g in grads)
     q32, k32, v32 = (t.detach().float().requires_grad_() for t in (q, k, v))
-    x32, w32, r32 = A.attention_torch(q32, k32, v32, 4, mask)
-    g32 = th.autograd.grad((x32 * grad_x.float()).sum() + r32, (q32, k32, v32))
-    tol = {"rtol": 1e-4, "atol": 1e-5}
-    th.testing.assert_close(x, x32, **tol)
-    th.testing.assert_close(weights, w32, **tol)
-    th.testing.assert_close(logit_sq, r32, **tol)
+    x32, w32, r32 = A._FusedAttention.apply(q32, k32, v32, 4)
+    g32 = th.autograd.grad((x32 * grad_x.float()).sum() + 0.37 * r32, (q32, k32, v32))
+    assert th.equal(x, x32.bfloat16()) and th.equal(weights, w32) and th.equal(logit_sq, r32)
     for a, b in zip(grads, g32):
-        th.testing.assert_close(a, b.bfloat16())  # the float32 gradient, rounded once to bf16
+        assert th.equal(a, b.bfloat16())  # the float32 gradient, rounded once to bf16
+    xt, wt, rt = A.attention_torch(q32, k32, v32, 4, mask)
+    th.testing.assert_close(x32, xt, rtol=1e-4, atol=1e-5)
+    th.testing.assert_close(r32, rt, rtol=1e-4, atol=1e-5)
+
+
+def test_maac_bf16_rounding_is_torchs():
+    """The kernels' float32 -> bf16 rounding (to nearest even) gives torch's bits, ties included; a NaN stays NaN."""
+    import numpy as np
+
+    special = th.tensor([1.0 + 2.0 ** -8, 1.0 + 3 * 2.0 ** -8, -(1.0 + 2.0 ** -8), 3.0e38, 1e-40, 0.0, -0.0,
+                         float("inf"), float("nan")])
+    values = th.cat([special, th.randn(10_000) * 10.0 ** th.randint(-30, 30, (10_000,))]).float()
+    src = values.view(th.int32).numpy().view(np.uint32).reshape(1, 1, -1)
+    dst = np.empty((1, 1, src.shape[2]), np.uint16)
+    A._narrow.py_func(src, dst, 0)
+    ours = th.from_numpy(dst.view(np.int16)).view(th.bfloat16).view(-1)
+    nan = values.isnan()
+    assert th.equal(ours[~nan].view(th.int16), values[~nan].bfloat16().view(th.int16))
+    assert ours[nan].isnan().all()  # a NaN's payload bits are the implementation's
 
 
 def test_maac_parallel_attention_kernels_equal_the_serial_ones():

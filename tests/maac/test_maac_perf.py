@@ -51,7 +51,7 @@ def test_maac_bf16_auto_follows_the_cpus_bf16_matrix_instructions(monkeypatch):
 
 
 def test_maac_bf16_update_round_runs_end_to_end():
-    """A whole update round under bf16 autocast (the attention's float32 kernels between bf16 products): finite
+    """A whole update round under bf16 autocast (the attention's kernels between bf16 products): finite
     losses and gradients, every critic and actor parameter moved, and the parameters stay float32."""
     from tests.maac.helpers import fill_buffer, small_model
 

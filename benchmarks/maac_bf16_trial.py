@@ -1,0 +1,119 @@
+"""Two changes to the bf16 round, each against what it replaced, in one process: the bias add and the attention.
+
+    python benchmarks/maac_bf16_trial.py --change {bias,attention} [--rounds 20] [--repeats 6]
+
+* ``bias``: under bf16 autocast the per-agent layers' products (``torch.bmm``) come out in bf16, and their float32
+  bias was added in place (``out.add_(bias)``): torch then converts the whole (6, 1024, 128) output to float32,
+  adds, and converts it back, two 3 MB copies per layer. ``maac_sb3.maac.policies.matching`` hands the add the bias
+  in the product's dtype instead (a no-op in float32).
+* ``attention``: the fused attention kernels ran on float32 copies of the bf16 projections, and autocast cast
+  their float32 result back for the next product (and the gradients likewise). ``_FusedAttentionBF16`` runs the
+  same kernels on the bf16 bits, row by row through float32 scratch: the same numbers, without the copies.
+
+The paper's sizes (benchmarks/maac_update.py's model, ``MAAC(bf16=True)``, a 100k buffer), the same sampled
+batches for both: blocks of ``--rounds`` update rounds alternate between before and after ``--repeats`` times, so
+the machine's drift hits both alike; the profiler then counts each one's copies per round.
+
+Writes benchmarks/results/maac_bf16_trial_CHANGE.md. Measure on a quiet machine (pause any training run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+import torch as th
+
+from benchmarks.maac_update import fill_buffer, make_model
+from maac_sb3.common.machine import cpu_name, load_average
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def float32_bias(bias: th.Tensor, out: th.Tensor) -> th.Tensor:
+    """The add before: the parameter as it is, whatever the product's dtype."""
+    return bias
+
+
+class AttentionOnCopies:
+    """The attention before: the float32 kernels on float32 copies of the bf16 projections."""
+
+    @staticmethod
+    def apply(queries, keys, values, heads):
+        from maac_sb3.maac.attention import _FusedAttention
+
+        return _FusedAttention.apply(queries.float(), keys.float(), values.float(), heads)
+
+
+def variants(change: str):
+    """(module, attribute, {label: value}) of one change, before first."""
+    from maac_sb3.maac import attention as A
+    from maac_sb3.maac import policies as P
+
+    if change == "bias":
+        return P, "matching", {"float32 bias into the bf16 product (before)": float32_bias,
+                               "bias in the product's dtype (matching)": P.matching}
+    return A, "_FusedAttentionBF16", {"float32 kernels on float32 copies (before)": AttentionOnCopies,
+                                      "kernels on the bf16 bits (_FusedAttentionBF16)": A._FusedAttentionBF16}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--change", choices=("bias", "attention"), required=True)
+    p.add_argument("--rounds", type=int, default=20)
+    p.add_argument("--repeats", type=int, default=6)
+    args = p.parse_args()
+    th.set_num_threads(2)
+    load = load_average()
+    from torch.profiler import ProfilerActivity, profile
+
+    model = make_model(100_000, bf16=True)
+    fill_buffer(model, 100_000)
+    data = [model.replay_buffer.sample(model.batch_size) for _ in range(args.rounds)]
+    module, name, options = variants(args.change)
+    current = getattr(module, name)
+    medians: dict[str, list[float]] = {k: [] for k in options}
+    copies: dict[str, float] = {}
+    try:
+        for _ in range(args.repeats):
+            for label, value in options.items():
+                setattr(module, name, value)
+                for d in data[:3]:  # warm-up
+                    model.update_round(d)
+                times = []
+                for d in data:
+                    t0 = time.perf_counter()
+                    model.update_round(d)
+                    times.append((time.perf_counter() - t0) * 1e3)
+                medians[label].append(statistics.median(times))
+        for label, value in options.items():
+            setattr(module, name, value)
+            with profile(activities=[ProfilerActivity.CPU]) as prof:
+                for d in data[:5]:
+                    model.update_round(d)
+            copies[label] = sum(e.count for e in prof.key_averages() if e.key == "aten::copy_") / 5
+    finally:
+        setattr(module, name, current)
+    lines = [f"# bf16 round: {args.change}, a trial", "",
+             f"`python benchmarks/maac_bf16_trial.py --change {args.change} --rounds {args.rounds} --repeats "
+             f"{args.repeats}` on "
+             f"{cpu_name()}, 2 torch threads, torch {th.__version__}; batch {model.batch_size}, {model.n_agents} "
+             f"agents, under bf16 autocast. Load average before the run: {load}.", "",
+             f"The update round, median of {args.rounds} rounds per block, {args.repeats} alternating blocks each, "
+             "in one process on the same batches:", "",
+             f"| {args.change} | block medians (ms) | median of blocks (ms) | copies per round (`aten::copy_`) |",
+             "|---|---|---:|---:|"]
+    for label, ms in medians.items():
+        lines.append(f"| {label} | {', '.join(f'{m:.1f}' for m in ms)} | {statistics.median(ms):.1f} | "
+                     f"{copies[label]:.0f} |")
+    before, after = (statistics.median(v) for v in medians.values())
+    lines += ["", f"The round after the change: {100 * (after - before) / before:+.0f} %."]
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / f"maac_bf16_trial_{args.change}.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
