@@ -7,8 +7,8 @@
   adds, and converts it back, two 3 MB copies per layer. ``maac_sb3.maac.policies.matching`` hands the add the bias
   in the product's dtype instead (a no-op in float32).
 * ``attention``: the fused attention kernels ran on float32 copies of the bf16 projections, and autocast cast
-  their float32 result back for the next product (and the gradients likewise). ``_FusedAttentionBF16`` runs the
-  same kernels on the bf16 bits, row by row through float32 scratch: the same numbers, without the copies.
+  their float32 result back for the next product (and the gradients likewise). ``attention`` now runs the same
+  kernels on the bf16 bits, row by row through float32 scratch: the same numbers, without the copies.
 
 The paper's sizes (benchmarks/maac_update.py's model, ``MAAC(bf16=True)``, a 100k buffer), the same sampled
 batches for both: blocks of ``--rounds`` update rounds alternate between before and after ``--repeats`` times, so
@@ -37,26 +37,22 @@ def float32_bias(bias: th.Tensor, out: th.Tensor) -> th.Tensor:
     return bias
 
 
-class AttentionOnCopies:
+def attention_on_copies(queries, keys, values, heads, self_mask_j):
     """The attention before: the float32 kernels on float32 copies of the bf16 projections."""
+    from maac_sb3.maac.attention import _FusedAttention
 
-    @staticmethod
-    def apply(queries, keys, values, heads):
-        from maac_sb3.maac.attention import _FusedAttention
-
-        return _FusedAttention.apply(queries.float(), keys.float(), values.float(), heads)
+    return _FusedAttention.apply(queries.float(), keys.float(), values.float(), heads)
 
 
 def variants(change: str):
     """(module, attribute, {label: value}) of one change, before first."""
-    from maac_sb3.maac import attention as A
     from maac_sb3.maac import policies as P
 
     if change == "bias":
         return P, "matching", {"float32 bias into the bf16 product (before)": float32_bias,
                                "bias in the product's dtype (matching)": P.matching}
-    return A, "_FusedAttentionBF16", {"float32 kernels on float32 copies (before)": AttentionOnCopies,
-                                      "kernels on the bf16 bits (_FusedAttentionBF16)": A._FusedAttentionBF16}
+    return P, "attention", {"float32 kernels on float32 copies (before)": attention_on_copies,
+                            "kernels on the bf16 bits (attention)": P.attention}
 
 
 def main() -> None:

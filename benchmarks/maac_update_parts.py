@@ -77,6 +77,7 @@ def attention_rows(repeats: int = 30, bf16: bool = False) -> list[tuple[str, flo
     dtype = th.bfloat16 if bf16 else th.float32
     q, k, v = (th.randn(n, b, hidden, dtype=dtype, requires_grad=True) for _ in range(3))
     grad_x = th.randn(n, b, hidden)
+    grads = {th.float32: grad_x, th.bfloat16: grad_x.bfloat16()}  # in x's dtype: no promotion timed with the core
     cast = (lambda: th.autocast("cpu", dtype=th.bfloat16)) if bf16 else contextlib.nullcontext
 
     def timed(fn) -> float:
@@ -99,7 +100,7 @@ def attention_rows(repeats: int = 30, bf16: bool = False) -> list[tuple[str, flo
         def both(core=core):
             with cast():
                 x, _, reg = core()
-            ((x * grad_x).sum() + reg).backward()
+            ((x * grads[x.dtype]).sum() + reg).backward()
 
         rows.append((name, timed(forward), timed(both)))
     return rows

@@ -42,9 +42,10 @@ def run(episodes: int = C.EPISODES) -> str:
                 lines.append(f"\n{maac_row} has {abs(fewer):.1f} % {word} block collisions than {other} "
                              f"(paper: {paper} % fewer).")
     # a controller that stops foraging also stops hitting blocks: contacts per resource collected, beside the totals
-    per = [f"{label} {C.stat(r, metrics['block_collisions'])[0] / c:.2f}" for label, r in res.items()
+    per = [f"{label}: {C.stat(r, metrics['block_collisions'])[0] / c:.2f}" for label, r in res.items()
            if (c := C.stat(r, metrics["collected"])[0]) > 0]
-    lines.append("\nBlock collisions per resource collected (means' ratio): " + ", ".join(per) + ".")
+    if per:
+        lines.append("\nBlock collisions per resource collected (means' ratio): " + "; ".join(per) + ".")
     C.write_csv(C.RESULTS / "fig8.csv", rows)
     lines += ["", "A block collision is counted once per contact, however many steps it lasts (the paper's rule)."]
     names = [n for e in ENTRIES for n in C.entry_runs(e)]

@@ -11,11 +11,12 @@ and for logging).
 
 Same numbers as the torch formulation to float round-off (tests/maac/test_maac_critic.py compares both, and the
 loop reference, in float64). Used for float32 and float64 tensors on CPU. Under bf16 autocast on CPU the
-projections come in bfloat16: the same kernels then read their bits row by row into float32 scratch and round the
-attended values and the gradients back to bf16 (:class:`_FusedAttentionBF16`): exactly the float32 kernels on
-float32 copies with the results cast afterwards, without the copies (3 MB each at the paper's sizes; the round
--20 %, benchmarks/results/maac_bf16_trial_attention.md), and more precise than torch's bf16 formulation. Other
-devices, and bf16 tensors outside autocast, take :func:`attention_torch`.
+projections come in bfloat16: the same row code then reads their bits into float32 scratch and rounds the attended
+values and the gradients back to bf16: exactly the float32 kernels on float32 copies with the results cast
+afterwards (NaN payloads aside), without the copies (3 MB each at the paper's sizes; the round -23 %,
+benchmarks/results/maac_bf16_trial_attention.md), and more precise than torch's bf16 formulation. float16 under
+autocast runs the float32 kernels on float32 copies. Other devices, and bf16 or float16 tensors outside autocast,
+take :func:`attention_torch`.
 """
 
 from __future__ import annotations
@@ -183,15 +184,15 @@ def _backward_chunks(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # prag
 _forward_kernel = njit(**_OPTS)(_forward_batch)
 _backward_kernel = njit(**_OPTS)(_backward_batch)
 # batches of two chunks or more run on numba's threads, between torch's operators (each build is its own function:
-# numba caches a function by its name, not by ``parallel``)
+# numba caches a function by its name, not by ``parallel``; the bf16 builds below likewise)
 _forward_parallel = njit(parallel=True, **_OPTS)(_forward_chunks)
 _backward_parallel = njit(parallel=True, **_OPTS)(_backward_chunks)
 
 
 # bf16 projections (under CPU autocast) reach the kernels as their bits, uint16: each row is widened into float32
 # scratch (a bf16 is the upper half of a float32, so exactly), the float32 row code runs on it, and its results are
-# rounded back to bf16 to nearest even, as torch rounds. The same numbers as the float32 kernels on float32 copies
-# with the results cast to bf16 afterwards, without the copies: 3 MB arrays read and written in half the bytes.
+# rounded back to bf16 to nearest even, as torch rounds. The float32 kernels' numbers on float32 copies with the
+# results cast to bf16 afterwards, without the copies: 3 MB arrays read and written in half the bytes.
 @njit(inline="always", **_OPTS)
 def _widen(src, bits, b):  # pragma: no cover - compiled
     """Row b of ``src`` (N, B, H) bf16 bits into ``bits`` (N, 1, H), the bits of float32."""
@@ -212,65 +213,100 @@ def _narrow(bits, dst, b):  # pragma: no cover - compiled
                 dst[i, b, c] = np.uint16((u + 0x7FFF + ((u >> 16) & 1)) >> 16)
 
 
+@njit(inline="always", **_OPTS)
+def _forward_bf16_row(q, k, v, heads, scale, x, weights, raw, b, bits):  # pragma: no cover - compiled
+    """``_forward_row`` of row b on bf16 bits (q, k, v, x uint16), through ``bits`` (4, N, 1, H) uint32 scratch."""
+    f = bits.view(np.float32)
+    _widen(q, bits[0], b)
+    _widen(k, bits[1], b)
+    _widen(v, bits[2], b)
+    sq = _forward_row(f[0], f[1], f[2], heads, scale, f[3], weights[b:b + 1], raw[b:b + 1], 0)
+    _narrow(bits[3], x, b)
+    return sq
+
+
+@njit(inline="always", **_OPTS)
+def _backward_bf16_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b, bits):  # pragma: no cover
+    """``_backward_row`` of row b on bf16 bits (q, k, v, dx in, dq, dk, dv out), through ``bits`` (7, N, 1, H)."""
+    f = bits.view(np.float32)
+    _widen(q, bits[0], b)
+    _widen(k, bits[1], b)
+    _widen(v, bits[2], b)
+    _widen(dx, bits[3], b)
+    _backward_row(f[0], f[1], f[2], weights[b:b + 1], raw[b:b + 1], f[3], scale, reg, f[4], f[5], f[6], g, 0)
+    _narrow(bits[4], dq, b)
+    _narrow(bits[5], dk, b)
+    _narrow(bits[6], dv, b)
+
+
+def _forward_bf16_batch(q, k, v, heads, scale, x, weights, raw):  # pragma: no cover - compiled
+    """``_forward_batch`` on bf16 bits: q, k, v, x (N, B, H) uint16; weights, raw (B, h, N, N) float32."""
+    bits = np.empty((4, q.shape[0], 1, q.shape[2]), np.uint32)
+    sq = 0.0
+    for b in range(q.shape[1]):
+        sq += _forward_bf16_row(q, k, v, heads, scale, x, weights, raw, b, bits)
+    return sq
+
+
+def _backward_bf16_batch(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragma: no cover - compiled
+    """``_backward_batch`` on bf16 bits: q, k, v, dx in and dq, dk, dv out (N, B, H) uint16."""
+    g = np.empty((weights.shape[1], q.shape[0]), dtype=np.float32)
+    bits = np.empty((7, q.shape[0], 1, q.shape[2]), np.uint32)
+    for b in range(q.shape[1]):
+        _backward_bf16_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b, bits)
+
+
 def _forward_bf16_chunks(q, k, v, heads, scale, x, weights, raw):  # pragma: no cover - compiled
-    """``_forward_chunks`` on bf16 bits: q, k, v, x (N, B, H) uint16; weights, raw (B, h, N, N) float32."""
-    n, b_total, hidden = q.shape
-    n_chunks = (b_total + ROWS - 1) // ROWS
+    """``_forward_bf16_batch`` over chunks of ROWS rows on numba's threads, as ``_forward_chunks``."""
+    n_chunks = (q.shape[1] + ROWS - 1) // ROWS
     part = np.zeros(n_chunks)
     for c in prange(n_chunks):
-        bits = np.empty((4, n, 1, hidden), np.uint32)
-        f = bits.view(np.float32)
+        bits = np.empty((4, q.shape[0], 1, q.shape[2]), np.uint32)  # each thread its own scratch
         sq = 0.0
-        for b in range(c * ROWS, min(b_total, (c + 1) * ROWS)):
-            _widen(q, bits[0], b)
-            _widen(k, bits[1], b)
-            _widen(v, bits[2], b)
-            sq += _forward_row(f[0], f[1], f[2], heads, scale, f[3], weights[b:b + 1], raw[b:b + 1], 0)
-            _narrow(bits[3], x, b)
+        for b in range(c * ROWS, min(q.shape[1], (c + 1) * ROWS)):
+            sq += _forward_bf16_row(q, k, v, heads, scale, x, weights, raw, b, bits)
         part[c] = sq
     return part.sum()
 
 
 def _backward_bf16_chunks(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragma: no cover - compiled
-    """``_backward_chunks`` on bf16 bits: q, k, v, dx in and dq, dk, dv out (N, B, H) uint16."""
-    n, b_total, hidden = q.shape
-    n_chunks = (b_total + ROWS - 1) // ROWS
+    """``_backward_bf16_batch`` over chunks of ROWS rows on numba's threads, as ``_backward_chunks``."""
+    n_chunks = (q.shape[1] + ROWS - 1) // ROWS
     for c in prange(n_chunks):
-        g = np.empty((weights.shape[1], n), dtype=np.float32)
-        bits = np.empty((7, n, 1, hidden), np.uint32)
-        f = bits.view(np.float32)
-        for b in range(c * ROWS, min(b_total, (c + 1) * ROWS)):
-            _widen(q, bits[0], b)
-            _widen(k, bits[1], b)
-            _widen(v, bits[2], b)
-            _widen(dx, bits[3], b)
-            _backward_row(f[0], f[1], f[2], weights[b:b + 1], raw[b:b + 1], f[3], scale, reg, f[4], f[5], f[6], g, 0)
-            _narrow(bits[4], dq, b)
-            _narrow(bits[5], dk, b)
-            _narrow(bits[6], dv, b)
+        g = np.empty((weights.shape[1], q.shape[0]), dtype=np.float32)
+        bits = np.empty((7, q.shape[0], 1, q.shape[2]), np.uint32)
+        for b in range(c * ROWS, min(q.shape[1], (c + 1) * ROWS)):
+            _backward_bf16_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b, bits)
 
 
-_forward_bf16 = njit(parallel=True, **_OPTS)(_forward_bf16_chunks)
-_backward_bf16 = njit(parallel=True, **_OPTS)(_backward_bf16_chunks)
+# (forward, backward) kernels by (bf16 bits, batch of two chunks or more)
+_KERNELS = {(False, False): (_forward_kernel, _backward_kernel), (False, True): (_forward_parallel, _backward_parallel),
+            (True, False): (njit(**_OPTS)(_forward_bf16_batch), njit(**_OPTS)(_backward_bf16_batch)),
+            (True, True): (njit(parallel=True, **_OPTS)(_forward_bf16_chunks),
+                           njit(parallel=True, **_OPTS)(_backward_bf16_chunks))}
 
 
-def _bits(t: th.Tensor) -> np.ndarray:
-    """A contiguous bf16 tensor's memory as uint16 (numpy has no bfloat16)."""
-    return t.view(th.int16).numpy().view(np.uint16)
+def _arrays(*tensors: th.Tensor) -> list[np.ndarray]:
+    """The kernels' view of contiguous tensors: their numpy arrays, a bf16 tensor's bits as uint16 (numpy has no
+    bfloat16)."""
+    return [t.view(th.int16).numpy().view(np.uint16) if t.dtype == th.bfloat16 else t.numpy() for t in tensors]
 
 
-class _FusedAttentionBF16(th.autograd.Function):
-    """The fused core on bf16 projections: bf16 attended values and gradients, float32 weights and regulariser."""
+class _FusedAttention(th.autograd.Function):
+    """The fused core on float32 or float64 projections, or on bf16 ones through their bits (bf16 attended values
+    and gradients; the weights and the regulariser in float32)."""
 
     @staticmethod
     def forward(ctx, queries, keys, values, heads):
         q, k, v = (x.detach().contiguous() for x in (queries, keys, values))
         n, b, hidden = q.shape
         scale = 1.0 / math.sqrt(hidden // heads)
+        bits = q.dtype == th.bfloat16
         x = th.empty_like(q)
-        weights = th.empty(b, heads, n, n, dtype=th.float32)
-        raw = th.empty(b, heads, n, n, dtype=th.float32)
-        sq = _forward_bf16(_bits(q), _bits(k), _bits(v), heads, scale, _bits(x), weights.numpy(), raw.numpy())
+        weights = th.empty(b, heads, n, n, dtype=th.float32 if bits else q.dtype)
+        raw = th.empty_like(weights)
+        forward, _ = _KERNELS[bits, b >= 2 * ROWS]
+        sq = forward(*_arrays(q, k, v), heads, scale, *_arrays(x, weights, raw))
         ctx.save_for_backward(q, k, v, weights, raw)
         ctx.scale, ctx.count = scale, b * (n - 1)
         ctx.mark_non_differentiable(weights)
@@ -279,44 +315,11 @@ class _FusedAttentionBF16(th.autograd.Function):
     @staticmethod
     def backward(ctx, dx, _dweights, dlogit_sq):
         q, k, v, weights, raw = ctx.saved_tensors
-        dx = th.zeros_like(q) if dx is None else dx.to(th.bfloat16).contiguous()
-        reg = 0.0 if dlogit_sq is None else float(dlogit_sq) / ctx.count
-        dq, dk, dv = th.empty_like(q), th.empty_like(k), th.empty_like(v)  # the kernels write every row
-        _backward_bf16(_bits(q), _bits(k), _bits(v), weights.numpy(), raw.numpy(), _bits(dx), ctx.scale, reg,
-                       _bits(dq), _bits(dk), _bits(dv))
-        return dq, dk, dv, None
-
-
-def _np(t: th.Tensor) -> np.ndarray:
-    return t.detach().contiguous().numpy()
-
-
-class _FusedAttention(th.autograd.Function):
-    @staticmethod
-    def forward(ctx, queries, keys, values, heads):
-        q, k, v = (x.detach().contiguous() for x in (queries, keys, values))
-        n, b, hidden = q.shape
-        scale = 1.0 / math.sqrt(hidden // heads)
-        x = th.empty_like(q)
-        weights = q.new_empty(b, heads, n, n)
-        raw = q.new_empty(b, heads, n, n)
-        kernel = _forward_parallel if b >= 2 * ROWS else _forward_kernel
-        sq = kernel(q.numpy(), k.numpy(), v.numpy(), heads, scale, x.numpy(), weights.numpy(), raw.numpy())
-        ctx.save_for_backward(q, k, v, weights, raw)
-        ctx.scale, ctx.count = scale, b * (n - 1)
-        ctx.mark_non_differentiable(weights)
-        return x, weights, q.new_tensor(sq / (b * (n - 1)))
-
-    @staticmethod
-    def backward(ctx, dx, _dweights, dlogit_sq):
-        q, k, v, weights, raw = ctx.saved_tensors
-        if dx is None:
-            dx = th.zeros_like(q)
+        dx = th.zeros_like(q) if dx is None else dx.detach().to(q.dtype).contiguous()
         reg = 0.0 if dlogit_sq is None else float(dlogit_sq) / ctx.count
         dq, dk, dv = th.empty_like(q), th.empty_like(k), th.empty_like(v)  # the kernels zero each row first
-        kernel = _backward_parallel if q.shape[1] >= 2 * ROWS else _backward_kernel
-        kernel(q.numpy(), k.numpy(), v.numpy(), weights.numpy(), raw.numpy(), _np(dx), ctx.scale, reg, dq.numpy(),
-               dk.numpy(), dv.numpy())
+        _, backward = _KERNELS[q.dtype == th.bfloat16, q.shape[1] >= 2 * ROWS]
+        backward(*_arrays(q, k, v, weights, raw, dx), ctx.scale, reg, *_arrays(dq, dk, dv))
         return dq, dk, dv, None
 
 
@@ -355,10 +358,10 @@ def attention(queries: th.Tensor, keys: th.Tensor, values: th.Tensor, heads: int
     diagonal) and the attention regulariser ``sum_{heads, i != j} mean_b(raw logit^2) / (N - 1)``
     (the raw logits are ``q . k`` before the 1/sqrt(d) scaling).
     """
-    if fused_available(queries, keys, values):
+    autocast = th.is_autocast_enabled("cpu")
+    if fused_available(queries, keys, values) or (
+            autocast and fused_available(queries, keys, values, dtypes=(th.bfloat16,))):  # bf16: on its bits
         return _FusedAttention.apply(queries, keys, values, heads)
-    if th.is_autocast_enabled("cpu") and fused_available(queries, keys, values, dtypes=(th.bfloat16,)):
-        return _FusedAttentionBF16.apply(queries, keys, values, heads)
-    if th.is_autocast_enabled("cpu") and fused_available(queries, keys, values, dtypes=(th.float16,)):
+    if autocast and fused_available(queries, keys, values, dtypes=(th.float16,)):
         return _FusedAttention.apply(queries.float(), keys.float(), values.float(), heads)
     return attention_torch(queries, keys, values, heads, self_mask_j)

@@ -30,9 +30,10 @@ BN_MOMENTUM = 0.1  # nn.BatchNorm1d default
 
 
 def matching(bias: th.Tensor, out: th.Tensor) -> th.Tensor:
-    """``bias`` in ``out``'s dtype, for an in-place add into ``out``: itself in float32; under bf16 autocast, where
-    the product is bf16, its bf16 copy (as autocast gives ``nn.Linear``). A float32 bias added in place into a bf16
-    output makes torch convert the whole output to float32 and back (two 3 MB copies per layer)."""
+    """``bias`` in ``out``'s dtype, for an in-place add into ``out``: itself where the dtypes match (float32); under
+    bf16 autocast, where the product is bf16, its bf16 copy (as autocast gives ``nn.Linear``). A float32 bias added
+    in place into a bf16 output makes torch convert the whole output to float32 and back (two 3 MB copies per
+    layer)."""
     return bias if bias.dtype == out.dtype else bias.to(out.dtype)
 
 

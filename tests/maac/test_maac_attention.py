@@ -50,25 +50,26 @@ def test_maac_attention_dispatch():
     assert x.dtype == th.bfloat16  # bf16 outside autocast: torch's operators, in bf16
 
 
-def test_maac_attention_under_bf16_autocast_runs_the_kernels_on_the_bf16_bits():
+@pytest.mark.parametrize("n, b, heads, d", [(6, 3 * A.ROWS + 5, 4, 32), (2, 7, 1, 3)])  # parallel and serial
+def test_maac_attention_under_bf16_autocast_runs_the_kernels_on_the_bf16_bits(n, b, heads, d):
     """Under CPU autocast the bf16 projections take the kernels row by row through float32 scratch: exactly the
     float32 kernels' result on float32 copies, rounded once to bf16 (outputs and gradients), the weights and the
     regulariser in float32, and close to torch's float32 formulation."""
-    q, k, v, grad_x = (t.detach().bfloat16() for t in _inputs(6, 3 * A.ROWS + 5, 4, 32, th.float32, seed=5))
+    q, k, v, grad_x = (t.detach().bfloat16() for t in _inputs(n, b, heads, d, th.float32, seed=5))
     q, k, v = (t.requires_grad_() for t in (q, k, v))
-    mask = th.eye(6, dtype=th.bool).view(6, 1, 1, 6)
+    mask = th.eye(n, dtype=th.bool).view(n, 1, 1, n)
     with th.autocast("cpu", dtype=th.bfloat16):
-        x, weights, logit_sq = A.attention(q, k, v, 4, mask)
+        x, weights, logit_sq = A.attention(q, k, v, heads, mask)
     assert x.dtype == th.bfloat16 and weights.dtype == logit_sq.dtype == th.float32
     grads = th.autograd.grad((x.float() * grad_x.float()).sum() + 0.37 * logit_sq, (q, k, v))
     assert all(g.dtype == th.bfloat16 for g in grads)
     q32, k32, v32 = (t.detach().float().requires_grad_() for t in (q, k, v))
-    x32, w32, r32 = A._FusedAttention.apply(q32, k32, v32, 4)
+    x32, w32, r32 = A._FusedAttention.apply(q32, k32, v32, heads)
     g32 = th.autograd.grad((x32 * grad_x.float()).sum() + 0.37 * r32, (q32, k32, v32))
     assert th.equal(x, x32.bfloat16()) and th.equal(weights, w32) and th.equal(logit_sq, r32)
     for a, b in zip(grads, g32):
         assert th.equal(a, b.bfloat16())  # the float32 gradient, rounded once to bf16
-    xt, wt, rt = A.attention_torch(q32, k32, v32, 4, mask)
+    xt, wt, rt = A.attention_torch(q32, k32, v32, heads, mask)
     th.testing.assert_close(x32, xt, rtol=1e-4, atol=1e-5)
     th.testing.assert_close(r32, rt, rtol=1e-4, atol=1e-5)
 
@@ -82,7 +83,7 @@ def test_maac_bf16_rounding_is_torchs():
     values = th.cat([special, th.randn(10_000) * 10.0 ** th.randint(-30, 30, (10_000,))]).float()
     src = values.view(th.int32).numpy().view(np.uint32).reshape(1, 1, -1)
     dst = np.empty((1, 1, src.shape[2]), np.uint16)
-    A._narrow.py_func(src, dst, 0)
+    A._narrow(src, dst, 0)  # the compiled function
     ours = th.from_numpy(dst.view(np.int16)).view(th.bfloat16).view(-1)
     nan = values.isnan()
     assert th.equal(ours[~nan].view(th.int16), values[~nan].bfloat16().view(th.int16))
