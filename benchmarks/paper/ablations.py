@@ -41,6 +41,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
     python benchmarks/paper/ablations.py --train n48_stats_all_s5 --skip-evaluation
     for n in n48_bf16 n48_bf16_s1 n48_bf16_s2; do  # bf16 against float32 (n48's own seeds 0, 1, 2 at 500k)
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
+    python benchmarks/paper/ablations.py --train n48_buffer_3_5M_s7 --skip-evaluation  # a buffer as large as the run
     python benchmarks/paper/ablations.py --grid-only
 
 Every row trained before the presets took ``bf16: auto`` trained in float32 (its config.yml has no bf16 key); on a CPU
@@ -259,6 +260,17 @@ ABLATIONS["n48_buffer_1M_s3"] = replace(grid(
     "the grid's lead (n48) from its 1M checkpoint on to 1.2M with the paper's 1M buffer, which overwrites from 1M (a "
     "paper-preset run's first 1.2M transitions); training seed 3 (from n48_s3; beside n48_buffer_1_5M_s3)",
     "n_resources:48", params=()), seed=3, budget=SEED3_BUDGET, start="n48_s3")
+
+# What a buffer that is never overwritten buys over a whole paper-scale run (docs/results.md §3: the 1.5M buffer kept
+# the 1M level to 1.5M; past that it is not measured): the paper preset at its full budget with room for every
+# transition (3.5M: about 4.2 GiB), on training seed 7 with the presets' bf16: auto, beside maac_semi_s7, the same seed
+# and precision with the paper's 1M buffer. Trained from 0, not from maac_semi_s7's 1M (that checkpoint's buffer is
+# gone), so the two differ from the first update on by float round-off (main's bf16 path rounds the bias before its
+# add; maac_semi_s7 trained at 79ffb80) as well as by the buffer after 1M: one seed, to explore.
+ABLATIONS["n48_buffer_3_5M_s7"] = replace(grid(
+    "the paper preset (n48's world and rate) for its full 3.5M transitions with a 3.5M-transition replay buffer that "
+    "is never overwritten; training seed 7 (beside maac_semi_s7, the same seed with the paper's 1M buffer)",
+    "n_resources:48", params=("buffer_size:3500000",)), seed=7, budget=3_500_000)
 
 # What turns the preset down once the 1M buffer overwrites (docs/results.md §3): the reward normaliser, whose mean
 # moves 2.5x as fast as with a buffer that keeps everything, or the transitions the critic loses. The normaliser's
