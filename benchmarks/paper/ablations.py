@@ -74,6 +74,7 @@ from maac_sb3.evaluate import evaluate as evaluate_model, parse_env_kwargs
 
 BUDGET = 500_000
 GRID_BUDGET = 1_000_000  # 500k is too early to judge a training world
+WIDE = 1_500_000  # the grid's checkpoint table goes to here; rows that trained longer go on in a table of their own
 ENV = C.LAYOUT_IDS["semi-clustered"]
 
 
@@ -532,7 +533,9 @@ def seeds_table(by_run: dict[str, list[dict]]) -> list[str]:
 
 # a row that goes on from another's checkpoint, beside the paper run that goes on from the same one (start_from)
 # (a paper run, from its committed validation scores and policy snapshots, or another grid row)
-PAIRED = {"n48_buffer_1_5M": "maac_semi", "n48_buffer_1_5M_s3": "n48_buffer_1M_s3", "n48_stats_all_s5": "maac_semi_s5"}
+# or a row trained from 0 beside a paper run of the same training seed (compared from the first checkpoint on)
+PAIRED = {"n48_buffer_1_5M": "maac_semi", "n48_buffer_1_5M_s3": "n48_buffer_1M_s3", "n48_stats_all_s5": "maac_semi_s5",
+          "n48_buffer_3_5M_s7": "maac_semi_s7"}
 
 
 def partner_cells(partner: str, marks: list[int], by_run: dict[str, list[dict]], episodes: int
@@ -566,13 +569,15 @@ def paired_table(by_run: dict[str, list[dict]], episodes: int) -> list[str]:
     for name, partner in PAIRED.items():
         if name not in by_run:
             continue
-        start = ABLATIONS[ABLATIONS[name].start].budget
+        origin = ABLATIONS[name].start
+        start = ABLATIONS[origin].budget if origin else 0
         ours = {int(r["transitions"]): r for r in by_run[name] if int(r["transitions"]) >= start}
         theirs = partner_cells(partner, sorted(ours), by_run, episodes)
         if not theirs:
             continue
-        lines += ["", f"`{name}` beside `{partner}`, from the same {start:,}-transition checkpoint of "
-                  f"`{ABLATIONS[name].start}` (validation, and test worlds by step 1000):", "",
+        shared = (f"from the same {start:,}-transition checkpoint of `{origin}`" if origin else
+                  f"each trained from 0 on training seed {ABLATIONS[name].seed}")
+        lines += ["", f"`{name}` beside `{partner}`, {shared} (validation, and test worlds by step 1000):", "",
                   f"| transitions | {name}: validation | {partner}: validation | {name}: argmax | {partner}: argmax | "
                   f"{name}: sampled | {partner}: sampled |", "|---:|---:|---:|---:|---:|---:|---:|"]
         for mark in sorted(ours):
@@ -616,6 +621,23 @@ def precision_table(by_run: dict[str, list[dict]]) -> list[str]:
     return lines
 
 
+def checkpoint_tables(by_run: dict[str, list[dict]]) -> list[str]:
+    """Every row's test score (argmax by step 1000) at each checkpoint up to WIDE, and past it a second table for the
+    rows that trained longer (one table as wide as a 3.5M row would be unreadable)."""
+    scores = {name: {int(r["transitions"]): f"{float(r['argmax_at_1000']):.1f}" for r in rs}
+              for name, rs in by_run.items()}
+    every = sorted({m for cells in scores.values() for m in cells})
+    early, later = [m for m in every if m <= WIDE], [m for m in every if m > WIDE]
+    lines = ["| run | " + " | ".join(f"{m // 1000}k" for m in early) + " |", "|---|" + "---:|" * len(early)]
+    lines += [f"| {name} | " + " | ".join(cells.get(m, "") for m in early) + " |" for name, cells in scores.items()]
+    if later:
+        lines += ["", f"The same past {WIDE // 1000}k, for the rows that trained longer:", "",
+                  "| run | " + " | ".join(f"{m / 1e6:g}M" for m in later) + " |", "|---|" + "---:|" * len(later)]
+        lines += [f"| {name} | " + " | ".join(cells.get(m, "") for m in later) + " |"
+                  for name, cells in scores.items() if any(m in cells for m in later)]
+    return lines
+
+
 def grid_report(episodes: int, remeasure: bool = False) -> str:
     """The training-world grid: each run's test score at every 100k checkpoint, and its best-on-validation and last
     checkpoints side by side. Writes ablation_grid.{md,csv}."""
@@ -623,17 +645,12 @@ def grid_report(episodes: int, remeasure: bool = False) -> str:
     by_run: dict[str, list[dict]] = {}
     for r in rows:
         by_run.setdefault(r["name"], []).append(r)
-    marks = sorted({int(r["transitions"]) for r in rows})
     lines = [f"MAAC on {ENV}, trained in the world each row names for {GRID_BUDGET:,} transitions unless it says "
              "otherwise (training seed "
              "0 unless named), and tested in the paper's world (256 resources, 1000-step episodes). "
              f"Selection uses the {len(VALIDATION_SEEDS)} validation worlds (seeds {VALIDATION_SEEDS[0]}.."
              f"{VALIDATION_SEEDS[-1]}); the reported numbers are on the test worlds: " + C.seeds_line(episodes), "",
-             "Collected by step 1000, argmax, at every checkpoint (test worlds):", "",
-             "| run | " + " | ".join(f"{m // 1000}k" for m in marks) + " |", "|---|" + "---:|" * len(marks)]
-    for name, rs in by_run.items():
-        cells = {int(r["transitions"]): f"{float(r['argmax_at_1000']):.1f}" for r in rs}
-        lines.append(f"| {name} | " + " | ".join(cells.get(m, "") for m in marks) + " |")
+             "Collected by step 1000, argmax, at every checkpoint (test worlds):", "", *checkpoint_tables(by_run)]
     lines += ["", "Best on validation against last (test worlds; 95 % CI over test episodes of one training seed):",
               "", "| run | what it changes | best on validation at | validation | argmax by 1000 | sampled by 1000 | "
               "last: argmax by 1000 | last: sampled by 1000 | sampled agent collisions (best) |",

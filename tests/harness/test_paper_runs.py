@@ -613,6 +613,46 @@ def test_the_buffer_row_is_shown_beside_the_paper_run_from_the_same_checkpoint(t
     assert table[1].split(" | ")[2] == "–"  # maac_semi has no record at 1.1M here
 
 
+def test_a_row_trained_from_0_is_shown_beside_its_paper_run_from_the_first_checkpoint(two_seeds):
+    """ablations.paired_table: n48_buffer_3_5M_s7, trained from 0 (no start row), beside maac_semi_s7 of the same
+    training seed, from its first checkpoint on (the partner's cells from its committed trace)."""
+    import shutil
+
+    from benchmarks.paper import ablations as A
+
+    assert A.ABLATIONS["n48_buffer_3_5M_s7"].start is None and A.PAIRED["n48_buffer_3_5M_s7"] == "maac_semi_s7"
+    (two_seeds / "maac_semi_s7").mkdir()
+    shutil.copyfile(two_seeds / "maac_semi" / "1000000.pt", two_seeds / "maac_semi_s7" / "100000.pt")
+    (two_seeds / "maac_semi_s7" / "progress.json").write_text(json.dumps(
+        {"in_progress": True, "validation": [{"transitions": 100_000, "collected": 30.0, "collected_ci95": 1.0}]}))
+    row = {"validation": "20.0", "validation_ci95": "2.0", "argmax_at_1000": "10.0", "argmax_at_1000_ci95": "3.0",
+           "sampled_at_1000": "15.0", "sampled_at_1000_ci95": "4.0"}
+    by_run = {"n48_buffer_3_5M_s7": [{"name": "n48_buffer_3_5M_s7", "transitions": m, **row}
+                                     for m in (100_000, 200_000)]}
+    lines = A.paired_table(by_run, episodes=1)
+    assert any("each trained from 0 on training seed 7" in line for line in lines)
+    table = [line for line in lines if line.startswith("| 100,") or line.startswith("| 200,")]
+    assert [line.split(" | ")[0] for line in table] == ["| 100,000", "| 200,000"]
+    assert table[0].split(" | ")[1:3] == ["20.0 ± 2.0", "30.0 ± 1.0"] and table[1].split(" | ")[2] == "–"
+
+
+def test_the_grid_table_goes_on_past_1_5M_in_a_table_of_its_own():
+    """ablations.checkpoint_tables: checkpoints up to 1.5M in the first table for every row; a row that trained
+    longer gets its later checkpoints in a second table, and rows that did not are not in it."""
+    from benchmarks.paper import ablations as A
+
+    def rows(name, marks):
+        return [{"name": name, "transitions": m, "argmax_at_1000": str(m / 1e5)} for m in marks]
+
+    lines = A.checkpoint_tables({"short": rows("short", (100_000, 200_000)),
+                                 "long": rows("long", (100_000, 1_500_000, 1_600_000, 3_500_000))})
+    first, second = lines[:lines.index("")], lines[lines.index("") + 3:]
+    assert first[0] == "| run | 100k | 200k | 1500k |" and first[2:] == ["| short | 1.0 | 2.0 |  |",
+                                                                          "| long | 1.0 |  | 15.0 |"]
+    assert second == ["| run | 1.6M | 3.5M |", "|---|---:|---:|", "| long | 16.0 | 35.0 |"]
+    assert "" not in A.checkpoint_tables({"short": rows("short", (100_000,))})  # nothing past 1.5M: one table
+
+
 def test_a_row_is_shown_beside_a_paper_run_still_training(two_seeds):
     """ablations.partner_cells: a paper run not yet published gives its cells from its committed trace (progress.json
     and the snapshots beside it), so a pair shows before the paper run reaches its budget."""
