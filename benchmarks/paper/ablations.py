@@ -263,7 +263,7 @@ ABLATIONS["n48_buffer_1M_s3"] = replace(grid(
     "n_resources:48", params=()), seed=3, budget=SEED3_BUDGET, start="n48_s3")
 
 # What a buffer that is never overwritten buys over a whole paper-scale run (docs/results.md §3: the 1.5M buffer kept
-# the 1M level to 1.5M; past that it is not measured): the paper preset at its full budget with room for every
+# the 1M level to 1.5M, no further test went past it): the paper preset at its full budget with room for every
 # transition (3.5M: about 4.2 GiB), on training seed 7 with the presets' bf16: auto, beside maac_semi_s7, the same seed
 # and precision with the paper's 1M buffer. Trained from 0, not from maac_semi_s7's 1M (that checkpoint's buffer is
 # gone), so the two differ from the first update on by float round-off (main's bf16 path rounds the bias before its
@@ -628,13 +628,16 @@ def checkpoint_tables(by_run: dict[str, list[dict]]) -> list[str]:
               for name, rs in by_run.items()}
     every = sorted({m for cells in scores.values() for m in cells})
     early, later = [m for m in every if m <= WIDE], [m for m in every if m > WIDE]
-    lines = ["| run | " + " | ".join(f"{m // 1000}k" for m in early) + " |", "|---|" + "---:|" * len(early)]
-    lines += [f"| {name} | " + " | ".join(cells.get(m, "") for m in early) + " |" for name, cells in scores.items()]
+
+    def table(marks: list[int], label) -> list[str]:  # the rows with a checkpoint among marks (all, for the first)
+        return ["| run | " + " | ".join(label(m) for m in marks) + " |", "|---|" + "---:|" * len(marks),
+                *(f"| {name} | " + " | ".join(cells.get(m, "") for m in marks) + " |" for name, cells in scores.items()
+                  if marks is early or any(m in cells for m in marks))]
+
+    lines = table(early, lambda m: f"{m // 1000}k")
     if later:
         lines += ["", f"The same past {WIDE // 1000}k, for the rows that trained longer:", "",
-                  "| run | " + " | ".join(f"{m / 1e6:g}M" for m in later) + " |", "|---|" + "---:|" * len(later)]
-        lines += [f"| {name} | " + " | ".join(cells.get(m, "") for m in later) + " |"
-                  for name, cells in scores.items() if any(m in cells for m in later)]
+                  *table(later, lambda m: f"{m / 1e6:g}M")]
     return lines
 
 
