@@ -28,293 +28,299 @@ import torch as th
 from numba import njit, prange
 
 
-# fastmath without its approximate reciprocals and functions: a vectorised loop and its scalar remainder then round
-# alike, so the bf16 kernels give the float32 kernels' bits whatever the columns' alignment
-_OPTS = dict(fastmath={"nnan", "ninf", "nsz", "contract", "reassoc"}, cache=True, nogil=True)
-
-# The kernels read and write the projections feature-major: (N, H, B) in memory, the batch fastest. Every inner loop
-# then runs over a chunk's batch columns, contiguous, with no horizontal sums: it vectorises over rows. The column
-# indices are unsigned (numba checks a signed index for wraparound, and that check keeps LLVM from vectorising).
-COLS = 64  # batch columns per chunk: per task of the parallel kernels, and the width of the scratch rows
+_OPTS = dict(fastmath=True, cache=True, nogil=True)
 
 
 @njit(inline="always", **_OPTS)
-def _forward_cols(q, k, v, heads, scale, x, weights, raw, uq, uw, m, L):  # pragma: no cover - compiled
-    """Columns ``uq .. uq + m`` of q, k, v, x (N, H, *) and ``uw .. uw + m`` of weights, raw (h, N, N, B); ``L``
-    (N + 2, COLS) scratch. Returns the sum over these columns, heads and i != j of the raw logits squared."""
-    n, hidden = q.shape[0], q.shape[1]
+def _forward_row(q, k, v, heads, scale, x, weights, raw, b):  # pragma: no cover - compiled
+    """Row b of the forward pass; returns its sum over i != j of the raw logits squared."""
+    n, _, hidden = q.shape
     d = hidden // heads
     zero = q.dtype.type(0.0)
-    lowest = q.dtype.type(-3.0e38)  # fastmath assumes no infinities: start from the lowest finite value
+    lowest = q.dtype.type(-3.0e38)
     sq = 0.0
-    top, total = n, n + 1  # rows of L
+    wb = weights[b]
+    rb = raw[b]
     for i in range(n):
-        for h in range(heads):
-            o = h * d
-            for j in range(n):  # raw logits q_i . k_j of head h, a row of L per j
-                for r in range(m):
-                    L[j, r] = zero
-                if j != i:
-                    for c in range(d):
-                        for r in range(m):
-                            L[j, r] += q[i, o + c, uq + r] * k[j, o + c, uq + r]
-                for r in range(m):
-                    raw[h, i, j, uw + r] = L[j, r]
-                    sq += L[j, r] * L[j, r]
-            for r in range(m):  # softmax over j != i of the scaled logits
-                L[top, r] = lowest
-                L[total, r] = zero
+        qi = q[i, b]
+        for j in range(n):
+            if j == i:
+                for h in range(heads):
+                    rb[h, i, j] = zero
+                continue
+            kj = k[j, b]
+            for h in range(heads):
+                o = h * d
+                acc = zero
+                for c in range(d):
+                    acc += qi[o + c] * kj[o + c]
+                rb[h, i, j] = acc
+                sq += acc * acc
+        for h in range(heads):  # softmax over j != i of the scaled logits
+            top = lowest  # fastmath assumes no infinities: start from the lowest finite value
             for j in range(n):
-                if j != i:
-                    for r in range(m):
-                        L[top, r] = max(L[top, r], L[j, r] * scale)
+                if j != i and rb[h, i, j] * scale > top:
+                    top = rb[h, i, j] * scale
+            total = zero
             for j in range(n):
-                if j != i:
-                    for r in range(m):
-                        L[j, r] = np.exp(L[j, r] * scale - L[top, r])
-                        L[total, r] += L[j, r]
+                if j == i:
+                    wb[h, i, j] = zero
+                else:
+                    wb[h, i, j] = np.exp(rb[h, i, j] * scale - top)
+                    total += wb[h, i, j]
             for j in range(n):
-                for r in range(m):
-                    L[j, r] /= L[total, r]  # the diagonal stays zero
-                    weights[h, i, j, uw + r] = L[j, r]
-            for c in range(d):  # the weighted values
-                for r in range(m):
-                    x[i, o + c, uq + r] = zero
-                for j in range(n):
-                    if j != i:
-                        for r in range(m):
-                            x[i, o + c, uq + r] += L[j, r] * v[j, o + c, uq + r]
+                wb[h, i, j] /= total
+        xi = x[i, b]
+        for c in range(hidden):
+            xi[c] = zero
+        for j in range(n):
+            if j == i:
+                continue
+            vj = v[j, b]
+            for h in range(heads):
+                o = h * d
+                w = wb[h, i, j]
+                for c in range(d):
+                    xi[o + c] += w * vj[o + c]
+    return sq
+
+
+def _forward_batch(q, k, v, heads, scale, x, weights, raw):  # pragma: no cover - compiled
+    """q, k, v, x: (N, B, H); weights, raw: (B, h, N, N). Returns the sum over rows, heads and i != j of the
+    raw logits squared."""
+    sq = 0.0
+    for b in range(q.shape[1]):
+        sq += _forward_row(q, k, v, heads, scale, x, weights, raw, b)
     return sq
 
 
 @njit(inline="always", **_OPTS)
-def _backward_cols(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, uq, uw, m, G):  # pragma: no cover
-    """The backward pass of columns ``uq .. uq + m`` (q, k, v, dx in, dq, dk, dv out: their columns zeroed first,
-    then accumulated) and ``uw .. uw + m`` of weights, raw; ``G`` (2 N + 1, COLS) scratch."""
-    n, hidden = q.shape[0], q.shape[1]
-    heads = weights.shape[0]
+def _backward_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b):  # pragma: no cover - compiled
+    """Row b of the backward pass into dq, dk, dv (its slices zeroed first, then accumulated); ``g`` is (h, N)
+    scratch."""
+    n, _, hidden = q.shape
+    heads = weights.shape[1]
     d = hidden // heads
     zero = q.dtype.type(0.0)
     two_reg = q.dtype.type(2.0 * reg)
-    dot = 2 * n  # rows of G: n gradients, n weights, their dot product
-    for i in range(n):  # the columns' gradients start at zero here, while they are in cache
+    wb = weights[b]
+    rb = raw[b]
+    for i in range(n):  # the row's gradients start at zero here, while they are in cache (no zero-filled inputs)
         for c in range(hidden):
-            for r in range(m):
-                dq[i, c, uq + r] = zero
-                dk[i, c, uq + r] = zero
-                dv[i, c, uq + r] = zero
+            dq[i, b, c] = zero
+            dk[i, b, c] = zero
+            dv[i, b, c] = zero
     for i in range(n):
+        dxi = dx[i, b]
+        for j in range(n):  # d loss / d weight_ij = dx_i . v_j, and the values' gradient
+            if j == i:
+                for h in range(heads):
+                    g[h, j] = zero
+                continue
+            vj = v[j, b]
+            dvj = dv[j, b]
+            for h in range(heads):
+                o = h * d
+                w = wb[h, i, j]
+                acc = zero
+                for c in range(d):
+                    acc += dxi[o + c] * vj[o + c]
+                    dvj[o + c] += w * dxi[o + c]
+                g[h, j] = acc
+        # softmax backward, the 1/sqrt(d) scaling and the regulariser: d loss / d raw logit
         for h in range(heads):
-            o = h * d
-            for j in range(n):  # the weights of (i, h) into scratch once: their rows are B apart
-                for r in range(m):
-                    G[n + j, r] = weights[h, i, j, uw + r]
-            for j in range(n):  # d loss / d weight_ij = dx_i . v_j, and the values' gradient
-                for r in range(m):
-                    G[j, r] = zero
-                if j != i:
-                    for c in range(d):
-                        for r in range(m):
-                            G[j, r] += dx[i, o + c, uq + r] * v[j, o + c, uq + r]
-                            dv[j, o + c, uq + r] += G[n + j, r] * dx[i, o + c, uq + r]
-            # softmax backward, the 1/sqrt(d) scaling and the regulariser: d loss / d raw logit
-            for r in range(m):
-                G[dot, r] = zero
+            dot = zero
             for j in range(n):
-                for r in range(m):
-                    G[dot, r] += G[n + j, r] * G[j, r]
+                dot += wb[h, i, j] * g[h, j]
             for j in range(n):
-                for r in range(m):
-                    G[j, r] = G[n + j, r] * (G[j, r] - G[dot, r]) * scale + two_reg * raw[h, i, j, uw + r]
-            for j in range(n):
-                if j != i:
-                    for c in range(d):
-                        for r in range(m):
-                            dq[i, o + c, uq + r] += G[j, r] * k[j, o + c, uq + r]
-                            dk[j, o + c, uq + r] += G[j, r] * q[i, o + c, uq + r]
+                g[h, j] = wb[h, i, j] * (g[h, j] - dot) * scale + two_reg * rb[h, i, j]
+        qi = q[i, b]
+        dqi = dq[i, b]
+        for j in range(n):
+            if j == i:
+                continue
+            kj = k[j, b]
+            dkj = dk[j, b]
+            for h in range(heads):
+                o = h * d
+                gh = g[h, j]
+                for c in range(d):
+                    dqi[o + c] += gh * kj[o + c]
+                    dkj[o + c] += gh * qi[o + c]
 
 
-@njit(inline="always", **_OPTS)
-def _columns(c, b):  # pragma: no cover - compiled
-    """Chunk c's first column and width, unsigned (a batch of b columns)."""
-    b0 = c * COLS
-    return np.uint64(b0), np.uint64(min(b, b0 + COLS) - b0)
+def _backward_batch(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragma: no cover - compiled
+    """Gradients of the forward pass into dq, dk, dv (N, B, H) (overwritten: each row zeroes its own). ``reg`` is the
+    gradient of the loss with respect to each raw logit's square (the attention regulariser's weight)."""
+    g = np.empty((weights.shape[1], q.shape[0]), dtype=q.dtype)
+    for b in range(q.shape[1]):
+        _backward_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b)
 
 
-@njit(inline="always", **_OPTS)
-def _load(src, dst, u, m):  # pragma: no cover - compiled
-    """Columns ``u .. u + m`` of ``src`` (N, H, B) into ``dst`` (N, H, COLS) scratch: its rows are 64 columns apart,
-    where the batch's rows are B (a power of two at the paper's sizes: the same cache sets, row after row)."""
-    for i in range(src.shape[0]):
-        for c in range(src.shape[1]):
-            for r in range(m):
-                dst[i, c, r] = src[i, c, u + r]
-
-
-@njit(inline="always", **_OPTS)
-def _store(src, dst, u, m):  # pragma: no cover - compiled
-    """``src`` (N, H, COLS) scratch into columns ``u .. u + m`` of ``dst`` (N, H, B)."""
-    for i in range(dst.shape[0]):
-        for c in range(dst.shape[1]):
-            for r in range(m):
-                dst[i, c, u + r] = src[i, c, r]
+ROWS = 64  # batch rows per task of the parallel kernels
 
 
 def _forward_chunks(q, k, v, heads, scale, x, weights, raw):  # pragma: no cover - compiled
-    """q, k, v, x: (N, H, B); weights, raw: (h, N, N, B). Returns the sum over columns, heads and i != j of the raw
-    logits squared. Chunks of COLS columns are independent (in a ``prange`` in the parallel build), each worked on
-    in scratch."""
-    n, hidden, b = q.shape
-    n_chunks = (b + COLS - 1) // COLS
+    """``_forward_batch`` over chunks of ROWS rows on numba's threads (rows are independent)."""
+    n_chunks = (q.shape[1] + ROWS - 1) // ROWS
     part = np.zeros(n_chunks)
-    typed = q.dtype.type(scale)  # float32 arithmetic on float32 arrays
     for c in prange(n_chunks):
-        u, m = _columns(c, b)
-        f = np.empty((4, n, hidden, COLS), q.dtype)  # each task its own scratch
-        L = np.empty((n + 2, COLS), q.dtype)
-        _load(q, f[0], u, m)
-        _load(k, f[1], u, m)
-        _load(v, f[2], u, m)
-        part[c] = _forward_cols(f[0], f[1], f[2], heads, typed, f[3], weights, raw, np.uint64(0), u, m, L)
-        _store(f[3], x, u, m)
+        sq = 0.0
+        for b in range(c * ROWS, min(q.shape[1], (c + 1) * ROWS)):
+            sq += _forward_row(q, k, v, heads, scale, x, weights, raw, b)
+        part[c] = sq
     return part.sum()
 
 
 def _backward_chunks(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragma: no cover - compiled
-    """Gradients of the forward pass into dq, dk, dv (N, H, B) (overwritten). ``reg`` is the gradient of the loss
-    with respect to each raw logit's square (the attention regulariser's weight)."""
-    n, hidden, b = q.shape
-    typed = q.dtype.type(scale)
-    for c in prange((b + COLS - 1) // COLS):
-        u, m = _columns(c, b)
-        f = np.empty((7, n, hidden, COLS), q.dtype)
-        G = np.empty((2 * n + 1, COLS), q.dtype)
-        _load(q, f[0], u, m)
-        _load(k, f[1], u, m)
-        _load(v, f[2], u, m)
-        _load(dx, f[3], u, m)
-        _backward_cols(f[0], f[1], f[2], weights, raw, f[3], typed, reg, f[4], f[5], f[6], np.uint64(0), u, m, G)
-        _store(f[4], dq, u, m)
-        _store(f[5], dk, u, m)
-        _store(f[6], dv, u, m)
+    """``_backward_batch`` over chunks of ROWS rows on numba's threads: a row writes only its own gradients."""
+    n_chunks = (q.shape[1] + ROWS - 1) // ROWS
+    for c in prange(n_chunks):
+        g = np.empty((weights.shape[1], q.shape[0]), dtype=q.dtype)
+        for b in range(c * ROWS, min(q.shape[1], (c + 1) * ROWS)):
+            _backward_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b)
 
 
-# bf16 projections (under CPU autocast) reach the kernels as their bits, uint16: each chunk's columns are widened
-# into float32 scratch (a bf16 is the upper half of a float32, so exactly), the float32 column code runs on it, and
-# its results are rounded back to bf16 to nearest even, as torch rounds. The float32 kernels' numbers on float32
-# copies with the results cast to bf16 afterwards, without the copies: 3 MB arrays read and written in half the bytes.
+_forward_kernel = njit(**_OPTS)(_forward_batch)
+_backward_kernel = njit(**_OPTS)(_backward_batch)
+# batches of two chunks or more run on numba's threads, between torch's operators (each build is its own function:
+# numba caches a function by its name, not by ``parallel``; the bf16 builds below likewise)
+_forward_parallel = njit(parallel=True, **_OPTS)(_forward_chunks)
+_backward_parallel = njit(parallel=True, **_OPTS)(_backward_chunks)
+
+
+# bf16 projections (under CPU autocast) reach the kernels as their bits, uint16: each row is widened into float32
+# scratch (a bf16 is the upper half of a float32, so exactly), the float32 row code runs on it, and its results are
+# rounded back to bf16 to nearest even, as torch rounds. The float32 kernels' numbers on float32 copies with the
+# results cast to bf16 afterwards, without the copies: 3 MB arrays read and written in half the bytes.
 @njit(inline="always", **_OPTS)
-def _widen(src, bits, u, m):  # pragma: no cover - compiled
-    """Columns ``u .. u + m`` of ``src`` (N, H, B) bf16 bits into ``bits`` (N, H, COLS), the bits of float32."""
+def _widen(src, bits, b):  # pragma: no cover - compiled
+    """Row b of ``src`` (N, B, H) bf16 bits into ``bits`` (N, 1, H), the bits of float32."""
     for i in range(src.shape[0]):
-        for c in range(src.shape[1]):
-            for r in range(m):
-                bits[i, c, r] = np.uint32(src[i, c, u + r]) << np.uint32(16)
+        for c in range(src.shape[2]):
+            bits[i, 0, c] = np.uint32(src[i, b, c]) << np.uint32(16)
 
 
 @njit(inline="always", **_OPTS)
-def _narrow(bits, dst, u, m):  # pragma: no cover - compiled
-    """``bits`` (N, H, COLS), float32 bits, rounded to nearest even into columns ``u .. u + m`` of ``dst`` (N, H, B)
-    bf16 bits."""
+def _narrow(bits, dst, b):  # pragma: no cover - compiled
+    """``bits`` (N, 1, H), float32 bits, rounded to nearest even into row b of ``dst`` (N, B, H) bf16 bits."""
     for i in range(dst.shape[0]):
-        for c in range(dst.shape[1]):
-            for r in range(m):
-                w = bits[i, c, r]
-                rounded = np.uint16((w + np.uint32(0x7FFF) + ((w >> np.uint32(16)) & np.uint32(1))) >> np.uint32(16))
-                # NaN: a quiet NaN
-                dst[i, c, u + r] = np.uint16(0x7FC0) if (w & np.uint32(0x7FFFFFFF)) > np.uint32(0x7F800000) else rounded
+        for c in range(dst.shape[2]):
+            u = np.int64(bits[i, 0, c])
+            if (u & 0x7FFFFFFF) > 0x7F800000:  # NaN: a quiet NaN
+                dst[i, b, c] = np.uint16(0x7FC0)
+            else:
+                dst[i, b, c] = np.uint16((u + 0x7FFF + ((u >> 16) & 1)) >> 16)
+
+
+@njit(inline="always", **_OPTS)
+def _forward_bf16_row(q, k, v, heads, scale, x, weights, raw, b, bits):  # pragma: no cover - compiled
+    """``_forward_row`` of row b on bf16 bits (q, k, v, x uint16), through ``bits`` (4, N, 1, H) uint32 scratch."""
+    f = bits.view(np.float32)
+    _widen(q, bits[0], b)
+    _widen(k, bits[1], b)
+    _widen(v, bits[2], b)
+    sq = _forward_row(f[0], f[1], f[2], heads, scale, f[3], weights[b:b + 1], raw[b:b + 1], 0)
+    _narrow(bits[3], x, b)
+    return sq
+
+
+@njit(inline="always", **_OPTS)
+def _backward_bf16_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b, bits):  # pragma: no cover
+    """``_backward_row`` of row b on bf16 bits (q, k, v, dx in, dq, dk, dv out), through ``bits`` (7, N, 1, H)."""
+    f = bits.view(np.float32)
+    _widen(q, bits[0], b)
+    _widen(k, bits[1], b)
+    _widen(v, bits[2], b)
+    _widen(dx, bits[3], b)
+    _backward_row(f[0], f[1], f[2], weights[b:b + 1], raw[b:b + 1], f[3], scale, reg, f[4], f[5], f[6], g, 0)
+    _narrow(bits[4], dq, b)
+    _narrow(bits[5], dk, b)
+    _narrow(bits[6], dv, b)
+
+
+def _forward_bf16_batch(q, k, v, heads, scale, x, weights, raw):  # pragma: no cover - compiled
+    """``_forward_batch`` on bf16 bits: q, k, v, x (N, B, H) uint16; weights, raw (B, h, N, N) float32."""
+    bits = np.empty((4, q.shape[0], 1, q.shape[2]), np.uint32)
+    sq = 0.0
+    for b in range(q.shape[1]):
+        sq += _forward_bf16_row(q, k, v, heads, scale, x, weights, raw, b, bits)
+    return sq
+
+
+def _backward_bf16_batch(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragma: no cover - compiled
+    """``_backward_batch`` on bf16 bits: q, k, v, dx in and dq, dk, dv out (N, B, H) uint16."""
+    g = np.empty((weights.shape[1], q.shape[0]), dtype=np.float32)
+    bits = np.empty((7, q.shape[0], 1, q.shape[2]), np.uint32)
+    for b in range(q.shape[1]):
+        _backward_bf16_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b, bits)
 
 
 def _forward_bf16_chunks(q, k, v, heads, scale, x, weights, raw):  # pragma: no cover - compiled
-    """``_forward_chunks`` on bf16 bits: q, k, v, x (N, H, B) uint16; weights, raw (h, N, N, B) float32."""
-    n, hidden, b = q.shape
-    n_chunks = (b + COLS - 1) // COLS
+    """``_forward_bf16_batch`` over chunks of ROWS rows on numba's threads, as ``_forward_chunks``."""
+    n_chunks = (q.shape[1] + ROWS - 1) // ROWS
     part = np.zeros(n_chunks)
-    typed = np.float32(scale)
     for c in prange(n_chunks):
-        u, m = _columns(c, b)
-        bits = np.empty((4, n, hidden, COLS), np.uint32)  # each task its own scratch
-        f = bits.view(np.float32)
-        L = np.empty((n + 2, COLS), np.float32)
-        _widen(q, bits[0], u, m)
-        _widen(k, bits[1], u, m)
-        _widen(v, bits[2], u, m)
-        part[c] = _forward_cols(f[0], f[1], f[2], heads, typed, f[3], weights, raw, np.uint64(0), u, m, L)
-        _narrow(bits[3], x, u, m)
+        bits = np.empty((4, q.shape[0], 1, q.shape[2]), np.uint32)  # each thread its own scratch
+        sq = 0.0
+        for b in range(c * ROWS, min(q.shape[1], (c + 1) * ROWS)):
+            sq += _forward_bf16_row(q, k, v, heads, scale, x, weights, raw, b, bits)
+        part[c] = sq
     return part.sum()
 
 
 def _backward_bf16_chunks(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragma: no cover - compiled
-    """``_backward_chunks`` on bf16 bits: q, k, v, dx in and dq, dk, dv out (N, H, B) uint16."""
-    n, hidden, b = q.shape
-    typed = np.float32(scale)
-    for c in prange((b + COLS - 1) // COLS):
-        u, m = _columns(c, b)
-        bits = np.empty((7, n, hidden, COLS), np.uint32)
-        f = bits.view(np.float32)
-        G = np.empty((2 * n + 1, COLS), np.float32)
-        _widen(q, bits[0], u, m)
-        _widen(k, bits[1], u, m)
-        _widen(v, bits[2], u, m)
-        _widen(dx, bits[3], u, m)
-        _backward_cols(f[0], f[1], f[2], weights, raw, f[3], typed, reg, f[4], f[5], f[6], np.uint64(0), u, m, G)
-        _narrow(bits[4], dq, u, m)
-        _narrow(bits[5], dk, u, m)
-        _narrow(bits[6], dv, u, m)
+    """``_backward_bf16_batch`` over chunks of ROWS rows on numba's threads, as ``_backward_chunks``."""
+    n_chunks = (q.shape[1] + ROWS - 1) // ROWS
+    for c in prange(n_chunks):
+        g = np.empty((weights.shape[1], q.shape[0]), dtype=np.float32)
+        bits = np.empty((7, q.shape[0], 1, q.shape[2]), np.uint32)
+        for b in range(c * ROWS, min(q.shape[1], (c + 1) * ROWS)):
+            _backward_bf16_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b, bits)
 
 
-# (forward, backward) kernels by (bf16 bits, batch of two chunks or more): those run on numba's threads, between
-# torch's operators. Each build is its own function: numba caches a function by its name, not by ``parallel``.
-_KERNELS = {(False, False): (njit(**_OPTS)(_forward_chunks), njit(**_OPTS)(_backward_chunks)),
-            (False, True): (njit(parallel=True, **_OPTS)(_forward_chunks),
-                            njit(parallel=True, **_OPTS)(_backward_chunks)),
-            (True, False): (njit(**_OPTS)(_forward_bf16_chunks), njit(**_OPTS)(_backward_bf16_chunks)),
+# (forward, backward) kernels by (bf16 bits, batch of two chunks or more)
+_KERNELS = {(False, False): (_forward_kernel, _backward_kernel), (False, True): (_forward_parallel, _backward_parallel),
+            (True, False): (njit(**_OPTS)(_forward_bf16_batch), njit(**_OPTS)(_backward_bf16_batch)),
             (True, True): (njit(parallel=True, **_OPTS)(_forward_bf16_chunks),
                            njit(parallel=True, **_OPTS)(_backward_bf16_chunks))}
 
 
 def _arrays(*tensors: th.Tensor) -> list[np.ndarray]:
-    """The kernels' view of tensors: their numpy arrays, a bf16 tensor's bits as uint16 (numpy has no bfloat16)."""
+    """The kernels' view of contiguous tensors: their numpy arrays, a bf16 tensor's bits as uint16 (numpy has no
+    bfloat16)."""
     return [t.view(th.int16).numpy().view(np.uint16) if t.dtype == th.bfloat16 else t.numpy() for t in tensors]
-
-
-def feature_major(t: th.Tensor) -> th.Tensor:
-    """``t`` (N, B, H) as the kernels read it: (N, H, B) contiguous, the batch fastest; no copy where ``t`` is
-    already the transposed view of such a tensor (as the critic makes its projections)."""
-    return t.detach().transpose(1, 2).contiguous()
 
 
 class _FusedAttention(th.autograd.Function):
     """The fused core on float32 or float64 projections, or on bf16 ones through their bits (bf16 attended values
-    and gradients; the weights and the regulariser in float32). Takes and returns (N, B, H) tensors; inside, and in
-    the memory of what it returns, they are feature-major (:func:`feature_major`)."""
+    and gradients; the weights and the regulariser in float32)."""
 
     @staticmethod
     def forward(ctx, queries, keys, values, heads):
-        q, k, v = (feature_major(t) for t in (queries, keys, values))
-        n, hidden, b = q.shape
+        q, k, v = (x.detach().contiguous() for x in (queries, keys, values))
+        n, b, hidden = q.shape
         scale = 1.0 / math.sqrt(hidden // heads)
         bits = q.dtype == th.bfloat16
         x = th.empty_like(q)
-        weights = th.empty(heads, n, n, b, dtype=th.float32 if bits else q.dtype)
+        weights = th.empty(b, heads, n, n, dtype=th.float32 if bits else q.dtype)
         raw = th.empty_like(weights)
-        forward, _ = _KERNELS[bits, b >= 2 * COLS]
+        forward, _ = _KERNELS[bits, b >= 2 * ROWS]
         sq = forward(*_arrays(q, k, v), heads, scale, *_arrays(x, weights, raw))
         ctx.save_for_backward(q, k, v, weights, raw)
         ctx.scale, ctx.count = scale, b * (n - 1)
-        weights = weights.permute(3, 0, 1, 2)  # (B, h, N_i, N_j)
         ctx.mark_non_differentiable(weights)
-        return x.transpose(1, 2), weights, weights.new_tensor(sq / (b * (n - 1)))
+        return x, weights, weights.new_tensor(sq / (b * (n - 1)))
 
     @staticmethod
     def backward(ctx, dx, _dweights, dlogit_sq):
         q, k, v, weights, raw = ctx.saved_tensors
-        dx = th.zeros_like(q) if dx is None else feature_major(dx.to(q.dtype))
+        dx = th.zeros_like(q) if dx is None else dx.detach().to(q.dtype).contiguous()
         reg = 0.0 if dlogit_sq is None else float(dlogit_sq) / ctx.count
-        dq, dk, dv = th.empty_like(q), th.empty_like(k), th.empty_like(v)  # the kernels zero each chunk first
-        _, backward = _KERNELS[q.dtype == th.bfloat16, q.shape[2] >= 2 * COLS]
+        dq, dk, dv = th.empty_like(q), th.empty_like(k), th.empty_like(v)  # the kernels zero each row first
+        _, backward = _KERNELS[q.dtype == th.bfloat16, q.shape[1] >= 2 * ROWS]
         backward(*_arrays(q, k, v, weights, raw, dx), ctx.scale, reg, *_arrays(dq, dk, dv))
-        return dq.transpose(1, 2), dk.transpose(1, 2), dv.transpose(1, 2), None
+        return dq, dk, dv, None
 
 
 def attention_torch(queries: th.Tensor, keys: th.Tensor, values: th.Tensor, heads: int, self_mask_j: th.Tensor

@@ -58,20 +58,6 @@ class AgentLinear(nn.Module):
         # bmm then an in-place broadcast add: baddbmm first copies the expanded bias into its output, slower
         return out.add_(matching(self.bias, out))
 
-    def forward_t(self, x_t: th.Tensor) -> th.Tensor:
-        """The same map feature-major: ``x_t`` (N, in, B) -> (N, out, B), the transpose of ``forward``'s."""
-        out = th.bmm(self.weight.transpose(1, 2), x_t)
-        if self.bias is None:
-            return out
-        return out.add_(matching(self.bias, out).transpose(1, 2))
-
-
-def shared_map(linear: nn.Linear, x_t: th.Tensor) -> th.Tensor:
-    """``linear``'s product (no bias) applied to every agent's feature-major ``x_t`` (N, in, B) -> (N, out, B), as
-    one bmm on the weight expanded over agents. ``torch.matmul(weight, x_t)`` computes the same as the transpose of
-    a folded (N B, in) product, which copies ``x_t`` into that layout first and returns a transposed view."""
-    return th.bmm(linear.weight.expand(x_t.shape[0], -1, -1), x_t)
-
 
 class BatchMoments(NamedTuple):
     """A batch normalised per agent and feature over its batch axis, with the statistics used."""
@@ -229,31 +215,26 @@ class AttentionCritic(nn.Module):
         hidden = self.hidden_dim
         obs_n = (moments if moments is not None else batch_moments(obs)).normalized
         act_in = onehot_moments(actions_onehot) if self.normalize_actions else actions_onehot
-        # Feature-major inside: every activation is (N, features, B), the batch fastest, as the fused attention
-        # kernels read and write it (maac_sb3/maac/attention.py); each map multiplies by its transposed weight, so
-        # the numbers are the (N, B, features) formulation's and no (N, B, H) tensor is ever transposed
-        obs_t = obs_n.transpose(1, 2).contiguous()  # (N, D, B): 1.2 MB, the one transposing copy
         # in-place leaky ReLUs: the matmuls before them do not need their outputs for the backward pass
-        e = F.leaky_relu(self.sa_encoder.forward_t(th.cat([obs_t, act_in.transpose(1, 2)], dim=1)),
-                         inplace=True)  # (N, H, B)
-        s = F.leaky_relu(self.s_encoder.forward_t(obs_t), inplace=True)  # (N, H, B)
-        keys = shared_map(self.key, e)
-        # an in-place bias add after the product, as in AgentLinear
-        values = shared_map(self.value, e)
-        values = F.leaky_relu(values.add_(matching(self.value.bias, values).view(hidden, 1)), inplace=True)
-        queries = shared_map(self.query, s)
-        # logits, softmax over the other agents and weighted values in one fused pass; it takes (N, B, H) tensors,
-        # here views of the feature-major ones, and its x is such a view too
-        x, weights, logit_sq = attention(queries.transpose(1, 2), keys.transpose(1, 2), values.transpose(1, 2),
-                                         self.heads, self.self_mask_j)
-        w1 = self.q_hidden.weight.transpose(1, 2)  # (N, H, 2H): columns [s_i | x_i]; two matmuls, no concatenation
-        first = th.bmm(w1[:, :, :hidden], s)
+        e = F.leaky_relu(self.sa_encoder(th.cat([obs_n, act_in], dim=-1)), inplace=True)  # (N, B, H)
+        s = F.leaky_relu(self.s_encoder(obs_n), inplace=True)  # (N, B, H)
+        keys = self.key(e)
+        # the value map on the (N B, H) rows: its product is then the tensor itself, not a 3-D view of it, so the
+        # in-place bias add and LeakyReLU cost the backward pass no CopySlices (two 3 MB copies); and an in-place
+        # bias add after the product, as in AgentLinear: addmm first copies the expanded bias into its output
+        flat = F.linear(e.reshape(-1, hidden), self.value.weight)
+        values = F.leaky_relu(flat.add_(matching(self.value.bias, flat)), inplace=True).view_as(e)
+        queries = self.query(s)
+        # logits, softmax over the other agents and weighted values in one fused pass (maac_sb3/maac/attention.py)
+        x, weights, logit_sq = attention(queries, keys, values, self.heads, self.self_mask_j)
+        w1 = self.q_hidden.weight  # (N, 2H, H): rows [s_i | x_i]; two matmuls instead of a concatenation
+        first = th.bmm(s, w1[:, :hidden])
         # in place: the out-of-place baddbmm copies its 3 MB input into a new output first. In-place operators get no
         # autocast, so under it the operands are cast to the product's dtype here, as autocast casts baddbmm's
-        first.add_(matching(self.q_hidden.bias, first).transpose(1, 2))
-        hid = first.baddbmm_(w1[:, :, hidden:].to(first.dtype), x.transpose(1, 2).to(first.dtype))
+        first.add_(matching(self.q_hidden.bias, first))
+        hid = first.baddbmm_(x.to(first.dtype), w1[:, hidden:].to(first.dtype))
         hid = F.leaky_relu(hid, inplace=True)
-        all_q = self.q_out.forward_t(hid).transpose(1, 2)  # (N, B, A)
+        all_q = self.q_out(hid)  # (N, B, A)
         q = (all_q * actions_onehot).sum(-1)
         return CriticOutput(q, all_q, weights, logit_sq)
 

@@ -50,7 +50,7 @@ def test_maac_attention_dispatch():
     assert x.dtype == th.bfloat16  # bf16 outside autocast: torch's operators, in bf16
 
 
-@pytest.mark.parametrize("n, b, heads, d", [(6, 3 * A.COLS + 5, 4, 32), (2, 7, 1, 3)])  # parallel and serial
+@pytest.mark.parametrize("n, b, heads, d", [(6, 3 * A.ROWS + 5, 4, 32), (2, 7, 1, 3)])  # parallel and serial
 def test_maac_attention_under_bf16_autocast_runs_the_kernels_on_the_bf16_bits(n, b, heads, d):
     """Under CPU autocast the bf16 projections take the kernels row by row through float32 scratch: exactly the
     float32 kernels' result on float32 copies, rounded once to bf16 (outputs and gradients), the weights and the
@@ -83,7 +83,7 @@ def test_maac_bf16_rounding_is_torchs():
     values = th.cat([special, th.randn(10_000) * 10.0 ** th.randint(-30, 30, (10_000,))]).float()
     src = values.view(th.int32).numpy().view(np.uint32).reshape(1, 1, -1)
     dst = np.empty((1, 1, src.shape[2]), np.uint16)
-    A._narrow(src, dst, np.uint64(0), np.uint64(src.shape[2]))  # the compiled function
+    A._narrow(src, dst, 0)  # the compiled function
     ours = th.from_numpy(dst.view(np.int16)).view(th.bfloat16).view(-1)
     nan = values.isnan()
     assert th.equal(ours[~nan].view(th.int16), values[~nan].bfloat16().view(th.int16))
@@ -91,19 +91,19 @@ def test_maac_bf16_rounding_is_torchs():
 
 
 def test_maac_parallel_attention_kernels_equal_the_serial_ones():
-    """Batches of two chunks of columns or more take the parallel kernels: the same chunks, on numba's threads."""
+    """Batches of two chunks of rows or more take the parallel kernels: the same rows, on numba's threads."""
     import numpy as np
 
-    q, k, v, grad_x = (A.feature_major(t).numpy() for t in _inputs(6, 3 * A.COLS + 5, 4, 32, th.float32, seed=3))
-    b = q.shape[2]
+    q, k, v, grad_x = (t.detach().numpy() for t in _inputs(6, 3 * A.ROWS + 5, 4, 32, th.float32, seed=3))
     outs = []
-    for fwd, bwd in (A._KERNELS[False, False], A._KERNELS[False, True]):
-        x, w, raw = np.empty_like(q), np.empty((4, 6, 6, b), np.float32), np.empty((4, 6, 6, b), np.float32)
+    for fwd, bwd in ((A._forward_kernel, A._backward_kernel), (A._forward_parallel, A._backward_parallel)):
+        x, w, raw = np.empty_like(q), np.empty((q.shape[1], 4, 6, 6), np.float32), np.empty((q.shape[1], 4, 6, 6),
+                                                                                            np.float32)
         sq = fwd(q, k, v, 4, 1 / np.sqrt(32), x, w, raw)
-        grads = [np.full_like(q, np.nan) for _ in range(3)]  # the kernels overwrite every column
+        grads = [np.full_like(q, np.nan) for _ in range(3)]  # the kernels overwrite every row
         bwd(q, k, v, w, raw, grad_x, 1 / np.sqrt(32), 0.01, *grads)
         outs.append((x, w, raw, sq, grads))
     (x0, w0, r0, s0, g0), (x1, w1, r1, s1, g1) = outs
-    for a, b_ in ((x0, x1), (w0, w1), (r0, r1), *zip(g0, g1)):
-        np.testing.assert_array_equal(a, b_)  # chunk by chunk the same code
+    for a, b in ((x0, x1), (w0, w1), (r0, r1), *zip(g0, g1)):
+        np.testing.assert_array_equal(a, b)  # row by row the same code
     assert s1 == pytest.approx(s0, rel=1e-12)  # the logits' squares summed per chunk, then over chunks
