@@ -1,6 +1,6 @@
 """What the speed work on MAAC's update round bought, part by part, measured in one run.
 
-    python benchmarks/maac_update_parts.py [--against REV] [--rounds 40] [--out NAME.md] [--bf16]
+    python benchmarks/maac_update_parts.py [--against REV] [--rounds 40] [--repeats 2] [--out NAME.md] [--bf16]
 
 * the critic's attention core alone, on the paper's shapes (6 agents, batch 1024, 4 heads of 32): torch
   operators (``attention_torch``) against the fused numba kernels (``attention``), forward without gradients,
@@ -9,7 +9,8 @@
   setting holds for the whole process);
 * the whole round (1M-transition buffer, as ``benchmarks/maac_update.py`` times it) of this checkout against
   the code at git revision ``--against`` (default: the commit before the fused attention), in alternating fresh
-  processes, twice each: the honest before-and-after on the same machine at the same time.
+  processes, ``--repeats`` each (2 by default; more where the machine's speed drifts), the first of each pair
+  alternating too: the honest before-and-after on the same machine at the same time.
 
 ``--bf16`` measures all of it under ``MAAC(bf16=True)``'s autocast: the attention core on bf16 projections (the
 fused kernels then run on their bf16 bits) and both rounds in bf16.
@@ -111,6 +112,7 @@ def main() -> None:
     p.add_argument("--against", default=BEFORE, help=f"git revision to compare the round with (default {BEFORE})")
     p.add_argument("--rounds", type=int, default=40)
     p.add_argument("--buffer-size", type=int, default=1_000_000)
+    p.add_argument("--repeats", type=int, default=2, help="fresh processes per checkout, alternating")
     p.add_argument("--bf16", action="store_true", help="everything under MAAC(bf16=True)'s autocast")
     p.add_argument("--out", default="maac_update_parts.md", help="results file name in benchmarks/results/ (another "
                    "name keeps the committed comparison when measuring a later change)")
@@ -120,14 +122,17 @@ def main() -> None:
     faults = {m: fresh_round(ROOT, m, 100_000, args.rounds, args.bf16) for m in (False, True)}
     rounds: dict[str, list[tuple[float, float, float]]] = {"before": [], "after": []}
     with worktree(args.against) as old:
-        for _ in range(2):
-            rounds["before"].append(fresh_round(old, True, args.buffer_size, args.rounds, args.bf16))
-            rounds["after"].append(fresh_round(ROOT, True, args.buffer_size, args.rounds, args.bf16))
+        for k in range(args.repeats):
+            pair = (("before", old), ("after", ROOT))
+            for label, root in pair if k % 2 == 0 else pair[::-1]:
+                rounds[label].append(fresh_round(root, True, args.buffer_size, args.rounds, args.bf16))
     rev = code_version()["commit"][:7]  # this checkout's HEAD, as every run's manifest records it
     lines = ["# MAAC update round: the speed work, part by part", "",
              f"`python benchmarks/maac_update_parts.py --against {args.against}"
              f"{'' if args.out == 'maac_update_parts.md' else ' --out ' + args.out}"
              f"{' --buffer-size ' + str(args.buffer_size) if args.buffer_size != 1_000_000 else ''}"
+             f"{' --rounds ' + str(args.rounds) if args.rounds != 40 else ''}"
+             f"{' --repeats ' + str(args.repeats) if args.repeats != 2 else ''}"
              f"{' --bf16' if args.bf16 else ''}` at {rev} on {cpu_name()}, 2 torch "
              f"threads; load average before the run {load}.", "",
              "The critic's attention core alone (6 agents, batch 1024, 4 heads of 32"
@@ -140,14 +145,19 @@ def main() -> None:
               f"The whole round ({args.buffer_size:,}-transition buffer, median of {args.rounds} rounds), this "
               f"checkout against {args.against}, alternating fresh processes:", "",
               "| run | code at | median ms | min ms |", "|---|---|---:|---:|"]
-    for k in range(2):
-        for label, code in (("before", args.against), ("after", rev)):
+    for k in range(args.repeats):
+        for label, code in (("before", args.against), ("after", rev)) if k % 2 == 0 else (("after", rev),
+                                                                                          ("before", args.against)):
             med, best, _ = rounds[label][k]
             lines.append(f"| {label} {k + 1} | {code} | {med:.1f} | {best:.1f} |")
     before = statistics.mean(r[0] for r in rounds["before"])
     after = statistics.mean(r[0] for r in rounds["after"])
     change = 100 * (after / before - 1)
     lines += ["", f"Mean of the medians: {before:.1f} ms before, {after:.1f} ms after ({change:+.0f} %)."]
+    if args.repeats > 2:  # a drifting machine: the median of the medians too
+        mid = {label: statistics.median(r[0] for r in rounds[label]) for label in rounds}
+        lines[-1] += (f" Median of the medians: {mid['before']:.1f} before, {mid['after']:.1f} after "
+                      f"({100 * (mid['after'] / mid['before'] - 1):+.0f} %).")
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
