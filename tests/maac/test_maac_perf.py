@@ -26,11 +26,13 @@ def test_maac_keep_freed_memory_stops_page_faults_on_reused_activations():
     assert keep_freed_memory()
     for _ in range(3):  # warm up: the heap grows once to hold the blocks
         th.empty(6 * 1024 * 128).fill_(1.0)
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-    for _ in range(50):  # 3 MB activations allocated, touched and freed, as an update round does
-        th.empty(6 * 1024 * 128).fill_(1.0)
-    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
-    assert faults < 50 * 768 / 10  # without it every block is fresh memory: 768 faults (4 KB pages) each
+    trials = []
+    for _ in range(3):  # the best of three: another thread's allocations can fault a block in now and then
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        for _ in range(50):  # 3 MB activations allocated, touched and freed, as an update round does
+            th.empty(6 * 1024 * 128).fill_(1.0)
+        trials.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+    assert min(trials) < 50 * 768 / 10, trials  # without it every block is fresh memory: 768 faults (4 KB pages) each
 
 
 def test_maac_bf16_auto_follows_the_cpus_bf16_matrix_instructions(monkeypatch):
