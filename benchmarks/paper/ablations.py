@@ -42,6 +42,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
     for n in n48_bf16 n48_bf16_s1 n48_bf16_s2; do  # bf16 against float32 (n48's own seeds 0, 1, 2 at 500k)
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n48_buffer_3_5M_s7 --skip-evaluation  # a buffer as large as the run
+    python benchmarks/paper/ablations.py --train n48_mid_2M --skip-evaluation  # on from n48_mid's 1M (start)
     python benchmarks/paper/ablations.py --grid-only
 
 Every row trained before the presets took ``bf16: auto`` trained in float32 (its config.yml has no bf16 key); on a CPU
@@ -272,6 +273,14 @@ ABLATIONS["n48_buffer_3_5M_s7"] = replace(grid(
     "the paper preset (n48's world and rate) for its full 3.5M transitions with a 3.5M-transition replay buffer that "
     "is never overwritten; training seed 7 (beside maac_semi_s7, the same seed with the paper's 1M buffer)",
     "n_resources:48", params=("buffer_size:3500000",)), seed=7, budget=3_500_000)
+
+# Mid-episode starts against the turn at 1M: n48_mid was still rising at its budget (its best on validation at its last
+# mark, 1M) where n48's seed 0 had turned down (70.5 by argmax at 1M against 83.5 at 900k). This row goes on from
+# n48_mid's 1M checkpoint to 2M with the paper's 1M buffer, which overwrites from there, as maac_semi went on from
+# n48's 1M: does the curriculum carry the policy past the turn? One seed, to explore.
+ABLATIONS["n48_mid_2M"] = replace(ABLATIONS["n48_mid"], note=(
+    "the grid's lead with mid-episode starts (n48_mid) from its 1M checkpoint on to 2M with the paper's 1M buffer "
+    "(overwritten from 1M, as maac_semi from n48's 1M)"), budget=2_000_000, start="n48_mid")
 
 # What turns the preset down once the 1M buffer overwrites (docs/results.md §3): the reward normaliser, whose mean
 # moves 2.5x as fast as with a buffer that keeps everything, or the transitions the critic loses. The normaliser's
