@@ -121,11 +121,13 @@ def main() -> None:
     att = attention_rows(bf16=args.bf16)
     faults = {m: fresh_round(ROOT, m, 100_000, args.rounds, args.bf16) for m in (False, True)}
     rounds: dict[str, list[tuple[float, float, float]]] = {"before": [], "after": []}
+    order: list[tuple[str, int]] = []  # (label, repeat) in the order the processes ran, for the table
     with worktree(args.against) as old:
         for k in range(args.repeats):
             pair = (("before", old), ("after", ROOT))
             for label, root in pair if k % 2 == 0 else pair[::-1]:
                 rounds[label].append(fresh_round(root, True, args.buffer_size, args.rounds, args.bf16))
+                order.append((label, k))
     rev = code_version()["commit"][:7]  # this checkout's HEAD, as every run's manifest records it
     lines = ["# MAAC update round: the speed work, part by part", "",
              f"`python benchmarks/maac_update_parts.py --against {args.against}"
@@ -145,11 +147,10 @@ def main() -> None:
               f"The whole round ({args.buffer_size:,}-transition buffer, median of {args.rounds} rounds), this "
               f"checkout against {args.against}, alternating fresh processes:", "",
               "| run | code at | median ms | min ms |", "|---|---|---:|---:|"]
-    for k in range(args.repeats):
-        for label, code in (("before", args.against), ("after", rev)) if k % 2 == 0 else (("after", rev),
-                                                                                          ("before", args.against)):
-            med, best, _ = rounds[label][k]
-            lines.append(f"| {label} {k + 1} | {code} | {med:.1f} | {best:.1f} |")
+    code = {"before": args.against, "after": rev}
+    for label, k in order:
+        med, best, _ = rounds[label][k]
+        lines.append(f"| {label} {k + 1} | {code[label]} | {med:.1f} | {best:.1f} |")
     before = statistics.mean(r[0] for r in rounds["before"])
     after = statistics.mean(r[0] for r in rounds["after"])
     change = 100 * (after / before - 1)
