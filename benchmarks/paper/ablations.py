@@ -43,6 +43,8 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n48_buffer_3_5M_s7 --skip-evaluation  # a buffer as large as the run
     python benchmarks/paper/ablations.py --train n48_mid_2M --skip-evaluation  # on from n48_mid's 1M (start)
+    for n in n48_spu50_s1 n48_spu50_s2; do  # does learning follow rounds on more than one seed?
+        python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --grid-only
 
 Every row trained before the presets took ``bf16: auto`` trained in float32 (its config.yml has no bf16 key); on a CPU
@@ -57,8 +59,8 @@ The same rows as trials of an optuna study, so that the queue spreads over machi
 one after another, as the loop above does.
 
 Then training seeds 1 and 2 of the rows that lead (``<row>_s1``, ``<row>_s2``: n48, n48_spu200,
-n48_spu200_site, n48_spu200_anneal, n48_plan, test_world_lookahead_bc and test_world_lookahead_site3_plan_bc so
-far; n48 also seed 3); the table adds each group's mean over its seeds, with a 95 % CI over the seeds.
+n48_spu200_site, n48_spu200_anneal, n48_plan, test_world_lookahead_bc, test_world_lookahead_site3_plan_bc and
+n48_spu50 so far; n48 also seed 3); the table adds each group's mean over its seeds, with a 95 % CI over the seeds.
 """
 
 from __future__ import annotations
@@ -239,7 +241,7 @@ ABLATIONS = {
 }
 # training seeds 1 and 2 of the rows that lead, so a difference counts only beyond the spread between seeds
 for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal", "n48_plan", "test_world_lookahead_bc",
-              "test_world_lookahead_site3_plan_bc"):
+              "test_world_lookahead_site3_plan_bc", "n48_spu50"):
     for _seed in (1, 2):
         ABLATIONS[f"{_base}_s{_seed}"] = replace(ABLATIONS[_base], note=f"{ABLATIONS[_base].note}; training seed "
                                                  f"{_seed}", seed=_seed)
