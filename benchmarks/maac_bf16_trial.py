@@ -1,6 +1,7 @@
-"""Two changes to the bf16 round, each against what it replaced, in one process: the bias add and the attention.
+"""Changes to the bf16 round, each against what it replaced, in one process: the bias add, the attention, the fused
+bias add and LeakyReLU.
 
-    python benchmarks/maac_bf16_trial.py --change {bias,attention} [--rounds 20] [--repeats 6]
+    python benchmarks/maac_bf16_trial.py --change {bias,attention,pointwise} [--rounds 20] [--repeats 6]
 
 * ``bias``: under bf16 autocast the per-agent layers' products (``torch.bmm``) come out in bf16, and their float32
   bias was added in place (``out.add_(bias)``): torch then converts the whole (6, 1024, 128) output to float32,
@@ -9,6 +10,9 @@
 * ``attention``: the fused attention kernels ran on float32 copies of the bf16 projections, and autocast cast
   their float32 result back for the next product (and the gradients likewise). ``attention`` now runs the same
   kernels on the bf16 bits, row by row through float32 scratch: the same numbers, without the copies.
+* ``pointwise``: a layer's bias add and LeakyReLU after its bf16 product were torch's two in-place bf16 operators,
+  each widening every element to float32 and rounding it back; ``policies.bias_leaky_relu_`` makes them one numba
+  pass on the product's bits (maac_sb3/maac/pointwise.py), the same bits, and its backward one pass too.
 
 The paper's sizes (benchmarks/maac_update.py's model, ``MAAC(bf16=True)``, a 100k buffer), the same sampled
 batches for both: blocks of ``--rounds`` update rounds alternate between before and after ``--repeats`` times, so
@@ -44,6 +48,13 @@ def attention_on_copies(queries, keys, values, heads, self_mask_j):
     return _FusedAttention.apply(queries.float(), keys.float(), values.float(), heads)
 
 
+def two_operators(out: th.Tensor, bias: th.Tensor) -> th.Tensor:
+    """The bias add and activation before: torch's in-place add (the bias in the product's dtype) and LeakyReLU."""
+    from maac_sb3.maac.policies import matching
+
+    return th.nn.functional.leaky_relu(out.add_(matching(bias, out)), inplace=True)
+
+
 def variants(change: str):
     """(module, attribute, {label: value}) of one change, before first."""
     from maac_sb3.maac import policies as P
@@ -51,13 +62,16 @@ def variants(change: str):
     if change == "bias":
         return P, "matching", {"float32 bias into the bf16 product (before)": float32_bias,
                                "bias in the product's dtype (matching)": P.matching}
+    if change == "pointwise":
+        return P, "bias_leaky_relu_", {"torch's bf16 add_ and leaky_relu_ (before)": two_operators,
+                                       "one fused pass (bias_leaky_relu_)": P.bias_leaky_relu_}
     return P, "attention", {"float32 kernels on float32 copies (before)": attention_on_copies,
                             "kernels on the bf16 bits (attention)": P.attention}
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--change", choices=("bias", "attention"), required=True)
+    p.add_argument("--change", choices=("bias", "attention", "pointwise"), required=True)
     p.add_argument("--rounds", type=int, default=20)
     p.add_argument("--repeats", type=int, default=6)
     args = p.parse_args()
@@ -72,6 +86,7 @@ def main() -> None:
     current = getattr(module, name)
     medians: dict[str, list[float]] = {k: [] for k in options}
     copies: dict[str, float] = {}
+    calls: dict[str, float] = {}
     try:
         for _ in range(args.repeats):
             for label, value in options.items():
@@ -89,7 +104,9 @@ def main() -> None:
             with profile(activities=[ProfilerActivity.CPU]) as prof:
                 for d in data[:5]:
                     model.update_round(d)
-            copies[label] = sum(e.count for e in prof.key_averages() if e.key == "aten::copy_") / 5
+            events = prof.key_averages()
+            copies[label] = sum(e.count for e in events if e.key == "aten::copy_") / 5
+            calls[label] = sum(e.count for e in events) / 5
     finally:
         setattr(module, name, current)
     lines = [f"# bf16 round: {args.change}, a trial", "",
@@ -99,11 +116,12 @@ def main() -> None:
              f"agents, under bf16 autocast. Load average before the run: {load}.", "",
              f"The update round, median of {args.rounds} rounds per block, {args.repeats} alternating blocks each, "
              "in one process on the same batches:", "",
-             f"| {args.change} | block medians (ms) | median of blocks (ms) | copies per round (`aten::copy_`) |",
-             "|---|---|---:|---:|"]
+             f"| {args.change} | block medians (ms) | median of blocks (ms) | copies per round (`aten::copy_`) | "
+             "operator calls per round |",
+             "|---|---|---:|---:|---:|"]
     for label, ms in medians.items():
         lines.append(f"| {label} | {', '.join(f'{m:.1f}' for m in ms)} | {statistics.median(ms):.1f} | "
-                     f"{copies[label]:.0f} |")
+                     f"{copies[label]:.0f} | {calls[label]:.0f} |")
     before, after = (statistics.median(v) for v in medians.values())
     lines += ["", f"The round after the change: {100 * (after - before) / before:+.0f} %."]
     RESULTS.mkdir(parents=True, exist_ok=True)

@@ -202,15 +202,21 @@ def _widen(src, bits, b):  # pragma: no cover - compiled
 
 
 @njit(inline="always", **_OPTS)
+def bf16_bits(bits):  # pragma: no cover - compiled
+    """A float32's bits (uint32) rounded to nearest even to a bf16's (uint16), as torch rounds; a NaN to a quiet
+    NaN."""
+    u = np.int64(bits)
+    if (u & 0x7FFFFFFF) > 0x7F800000:
+        return np.uint16(0x7FC0)
+    return np.uint16((u + 0x7FFF + ((u >> 16) & 1)) >> 16)
+
+
+@njit(inline="always", **_OPTS)
 def _narrow(bits, dst, b):  # pragma: no cover - compiled
     """``bits`` (N, 1, H), float32 bits, rounded to nearest even into row b of ``dst`` (N, B, H) bf16 bits."""
     for i in range(dst.shape[0]):
         for c in range(dst.shape[2]):
-            u = np.int64(bits[i, 0, c])
-            if (u & 0x7FFFFFFF) > 0x7F800000:  # NaN: a quiet NaN
-                dst[i, b, c] = np.uint16(0x7FC0)
-            else:
-                dst[i, b, c] = np.uint16((u + 0x7FFF + ((u >> 16) & 1)) >> 16)
+            dst[i, b, c] = bf16_bits(bits[i, 0, c])
 
 
 @njit(inline="always", **_OPTS)

@@ -23,6 +23,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from maac_sb3.common.contract import check_spaces
+from maac_sb3.maac import pointwise
 from maac_sb3.maac.attention import attention
 
 BN_EPS = 1e-5  # nn.BatchNorm1d default
@@ -35,6 +36,16 @@ def matching(bias: th.Tensor, out: th.Tensor) -> th.Tensor:
     in place into a bf16 output makes torch convert the whole output to float32 and back (two 3 MB copies per
     layer)."""
     return bias if bias.dtype == out.dtype else bias.to(out.dtype)
+
+
+def bias_leaky_relu_(out: th.Tensor, bias: th.Tensor) -> th.Tensor:
+    """``leaky_relu(out + bias)`` in place (slope 0.01, as ``F.leaky_relu``): a layer's bias and activation after
+    its product. A bf16 product under CPU autocast takes one fused pass on its bits (maac_sb3/maac/pointwise.py: the
+    bits of torch's two bf16 operators forward); float32, float64 and other devices take torch's two in-place
+    operators."""
+    if pointwise.serves(out, bias):
+        return pointwise.bias_leaky_relu_(out, bias)
+    return F.leaky_relu(out.add_(matching(bias, out)), inplace=True)
 
 
 class AgentLinear(nn.Module):
@@ -50,11 +61,14 @@ class AgentLinear(nn.Module):
         self.weight = nn.Parameter(th.empty(n_agents, in_features, out_features).uniform_(-bound, bound))
         self.bias = nn.Parameter(th.empty(n_agents, 1, out_features).uniform_(-bound, bound)) if bias else None
 
-    def forward(self, x: th.Tensor) -> th.Tensor:
-        """``x`` (N, B, in) -> (N, B, out)."""
+    def forward(self, x: th.Tensor, leaky_relu: bool = False) -> th.Tensor:
+        """``x`` (N, B, in) -> (N, B, out); ``leaky_relu``: the layer's output through an in-place LeakyReLU (its
+        bias add and the activation one pass in bf16, :func:`bias_leaky_relu_`)."""
         out = th.bmm(x, self.weight)
         if self.bias is None:
-            return out
+            return F.leaky_relu(out, inplace=True) if leaky_relu else out
+        if leaky_relu:
+            return bias_leaky_relu_(out, self.bias)
         # bmm then an in-place broadcast add: baddbmm first copies the expanded bias into its output, slower
         return out.add_(matching(self.bias, out))
 
@@ -125,8 +139,8 @@ class MAACActor(nn.Module):
                     self.running_var.lerp_(moments.var.squeeze(1) * (b / max(b - 1, 1)), BN_MOMENTUM)
         else:
             x = (obs - self.running_mean.unsqueeze(1)) * th.rsqrt(self.running_var.unsqueeze(1) + BN_EPS)
-        x = F.leaky_relu(self.fc1(x), inplace=True)
-        x = F.leaky_relu(self.fc2(x), inplace=True)
+        x = self.fc1(x, leaky_relu=True)
+        x = self.fc2(x, leaky_relu=True)
         return self.out(x)
 
 
@@ -216,24 +230,24 @@ class AttentionCritic(nn.Module):
         obs_n = (moments if moments is not None else batch_moments(obs)).normalized
         act_in = onehot_moments(actions_onehot) if self.normalize_actions else actions_onehot
         # in-place leaky ReLUs: the matmuls before them do not need their outputs for the backward pass
-        e = F.leaky_relu(self.sa_encoder(th.cat([obs_n, act_in], dim=-1)), inplace=True)  # (N, B, H)
-        s = F.leaky_relu(self.s_encoder(obs_n), inplace=True)  # (N, B, H)
+        e = self.sa_encoder(th.cat([obs_n, act_in], dim=-1), leaky_relu=True)  # (N, B, H)
+        s = self.s_encoder(obs_n, leaky_relu=True)  # (N, B, H)
         keys = self.key(e)
         # the value map on the (N B, H) rows: its product is then the tensor itself, not a 3-D view of it, so the
         # in-place bias add and LeakyReLU cost the backward pass no CopySlices (two 3 MB copies); and an in-place
         # bias add after the product, as in AgentLinear: addmm first copies the expanded bias into its output
         flat = F.linear(e.reshape(-1, hidden), self.value.weight)
-        values = F.leaky_relu(flat.add_(matching(self.value.bias, flat)), inplace=True).view_as(e)
+        values = bias_leaky_relu_(flat, self.value.bias).view_as(e)
         queries = self.query(s)
         # logits, softmax over the other agents and weighted values in one fused pass (maac_sb3/maac/attention.py)
         x, weights, logit_sq = attention(queries, keys, values, self.heads, self.self_mask_j)
         w1 = self.q_hidden.weight  # (N, 2H, H): rows [s_i | x_i]; two matmuls instead of a concatenation
         first = th.bmm(s, w1[:, :hidden])
         # in place: the out-of-place baddbmm copies its 3 MB input into a new output first. In-place operators get no
-        # autocast, so under it the operands are cast to the product's dtype here, as autocast casts baddbmm's
-        first.add_(matching(self.q_hidden.bias, first))
+        # autocast, so under it the operands are cast to the product's dtype here, as autocast casts baddbmm's. The
+        # bias after both products, with the activation (one pass in bf16)
         hid = first.baddbmm_(x.to(first.dtype), w1[:, hidden:].to(first.dtype))
-        hid = F.leaky_relu(hid, inplace=True)
+        hid = bias_leaky_relu_(hid, self.q_hidden.bias)
         all_q = self.q_out(hid)  # (N, B, A)
         q = (all_q * actions_onehot).sum(-1)
         return CriticOutput(q, all_q, weights, logit_sq)
