@@ -25,15 +25,51 @@ import math
 
 import numpy as np
 import torch as th
-from numba import njit, prange
+from llvmlite import ir
+from numba import njit, prange, types
+from numba.extending import intrinsic
 
 
 _OPTS = dict(fastmath=True, cache=True, nogil=True)
 
 
+@intrinsic
+def as_float(typingctx, bits):  # pragma: no cover - compiled
+    """The float32 whose bits are ``bits`` (uint32): a bit cast, which numba has no scalar form of."""
+    return types.float32(types.uint32), lambda context, builder, sig, args: builder.bitcast(args[0], ir.FloatType())
+
+
+@intrinsic
+def as_bits(typingctx, value):  # pragma: no cover - compiled
+    """The bits (uint32) of the float32 ``value``."""
+    return types.uint32(types.float32), lambda context, builder, sig, args: builder.bitcast(args[0], ir.IntType(32))
+
+
+@njit(inline="always", **_OPTS)
+def _exp_nonpositive(x):  # pragma: no cover - compiled
+    """exp(x) in float32 for the x <= 0 of a softmax's shifted logits, within a few ulp of float32's exp, branch-free
+    so that a loop of it vectorises (numba's np.exp on a scalar is a call into libm): x = n ln 2 + r, |r| <= ln 2 / 2,
+    a degree-7 polynomial for exp(r) (Cephes' expf) and 2^n from its bits. Below -87 it gives exp(-87), about 1.6e-38,
+    negligible beside a softmax's largest term, exp(0) = 1."""
+    x = max(x, np.float32(-87.0))
+    n = np.floor(x * np.float32(1.44269504) + np.float32(0.5))
+    r = x - n * np.float32(0.693359375) + n * np.float32(2.12194440e-4)  # ln 2 in two parts: r exact
+    p = np.float32(1.9875691500e-4)
+    p = p * r + np.float32(1.3981999507e-3)
+    p = p * r + np.float32(8.3334519073e-3)
+    p = p * r + np.float32(4.1665795894e-2)
+    p = p * r + np.float32(1.6666665459e-1)
+    p = p * r + np.float32(5.0000001201e-1)
+    p = p * r * r + r + np.float32(1.0)
+    return p * as_float(np.uint32(np.int32(n) + np.int32(127)) << np.uint32(23))
+
+
 @njit(inline="always", **_OPTS)
 def _forward_row(q, k, v, heads, scale, x, weights, raw, b):  # pragma: no cover - compiled
-    """Row b of the forward pass; returns its sum over i != j of the raw logits squared."""
+    """Row b of the forward pass; returns its sum over i != j of the raw logits squared.
+
+    float32 rows take their softmax in float32 with every exp of the row in one vectorised loop
+    (:func:`_exp_nonpositive`); float64 rows (the loop-reference tests) in float64 with np.exp."""
     n, _, hidden = q.shape
     d = hidden // heads
     zero = q.dtype.type(0.0)
@@ -56,20 +92,44 @@ def _forward_row(q, k, v, heads, scale, x, weights, raw, b):  # pragma: no cover
                     acc += qi[o + c] * kj[o + c]
                 rb[h, i, j] = acc
                 sq += acc * acc
-        for h in range(heads):  # softmax over j != i of the scaled logits
-            top = lowest  # fastmath assumes no infinities: start from the lowest finite value
-            for j in range(n):
-                if j != i and rb[h, i, j] * scale > top:
-                    top = rb[h, i, j] * scale
-            total = zero
-            for j in range(n):
-                if j == i:
-                    wb[h, i, j] = zero
-                else:
-                    wb[h, i, j] = np.exp(rb[h, i, j] * scale - top)
+    if q.itemsize == 4:  # a constant of the array type: one branch is compiled away
+        f_scale = np.float32(scale)
+        for h in range(heads):  # the scaled logits less their row's largest (j != i), then all exps at once
+            for i in range(n):
+                top = lowest
+                for j in range(n):
+                    if j != i and rb[h, i, j] * f_scale > top:
+                        top = rb[h, i, j] * f_scale
+                for j in range(n):
+                    wb[h, i, j] = rb[h, i, j] * f_scale - top
+        flat = wb.reshape(heads * n * n)
+        for t in range(flat.shape[0]):
+            flat[t] = _exp_nonpositive(flat[t])
+        for h in range(heads):
+            for i in range(n):
+                wb[h, i, i] = zero
+                total = zero
+                for j in range(n):
                     total += wb[h, i, j]
-            for j in range(n):
-                wb[h, i, j] /= total
+                for j in range(n):
+                    wb[h, i, j] /= total
+    else:
+        for h in range(heads):  # softmax over j != i of the scaled logits
+            for i in range(n):
+                top = lowest  # fastmath assumes no infinities: start from the lowest finite value
+                for j in range(n):
+                    if j != i and rb[h, i, j] * scale > top:
+                        top = rb[h, i, j] * scale
+                total = zero
+                for j in range(n):
+                    if j == i:
+                        wb[h, i, j] = zero
+                    else:
+                        wb[h, i, j] = np.exp(rb[h, i, j] * scale - top)
+                        total += wb[h, i, j]
+                for j in range(n):
+                    wb[h, i, j] /= total
+    for i in range(n):
         xi = x[i, b]
         for c in range(hidden):
             xi[c] = zero

@@ -17,23 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 import torch as th
-from llvmlite import ir
-from numba import njit, prange, types
-from numba.extending import intrinsic
+from numba import njit, prange
 
 from maac_sb3.maac.attention import _OPTS, ROWS, _arrays, bf16_bits
-
-
-@intrinsic
-def _as_float(typingctx, bits):  # pragma: no cover - compiled
-    """The float32 whose bits are ``bits`` (uint32): a bit cast, which numba has no scalar form of."""
-    return types.float32(types.uint32), lambda context, builder, sig, args: builder.bitcast(args[0], ir.FloatType())
-
-
-@intrinsic
-def _as_bits(typingctx, value):  # pragma: no cover - compiled
-    """The bits (uint32) of the float32 ``value``."""
-    return types.uint32(types.float32), lambda context, builder, sig, args: builder.bitcast(args[0], ir.IntType(32))
+from maac_sb3.maac.attention import as_bits as _as_bits
+from maac_sb3.maac.attention import as_float as _as_float
 
 
 @njit(inline="always", **_OPTS)
