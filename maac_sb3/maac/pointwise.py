@@ -138,7 +138,8 @@ def serves(out: th.Tensor, bias: th.Tensor) -> bool:
     its layer's float32 bias, (G, 1, C) for a (G, R, C) product or (C,) for one of any shape ending in C."""
     return (out.dtype == th.bfloat16 and bias.dtype == th.float32 and out.device.type == "cpu"
             and bias.device.type == "cpu" and out.is_contiguous() and bias.is_contiguous()
-            and (bias.dim() == 1 or (bias.dim() == 3 and out.dim() == 3 and bias.shape[0] == out.shape[0])))
+            and bias.shape[-1] == out.shape[-1]
+            and (bias.dim() == 1 or (bias.dim() == 3 and out.dim() == 3 and bias.shape[:2] == (out.shape[0], 1))))
 
 
 def bias_leaky_relu_(out: th.Tensor, bias: th.Tensor, slope: float = 0.01) -> th.Tensor:

@@ -78,6 +78,8 @@ def test_maac_fused_pass_serves_only_contiguous_cpu_bf16_products_with_float32_b
     assert not pointwise.serves(product, bias3.bfloat16())
     assert not pointwise.serves(th.zeros(2, 8, 5, dtype=th.bfloat16).transpose(1, 2), bias3)  # not contiguous
     assert not pointwise.serves(product, th.zeros(3, 1, 8))  # the bias's groups are not the product's
+    assert not pointwise.serves(product, th.zeros(2, 5, 8))  # not one bias row per group
+    assert not pointwise.serves(product, th.zeros(9))  # not the product's width
     assert not pointwise.serves(th.zeros(10, 8, dtype=th.bfloat16), bias3)
 
 
