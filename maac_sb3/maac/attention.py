@@ -49,9 +49,10 @@ def as_bits(typingctx, value):  # pragma: no cover - compiled
 def _exp_nonpositive(x):  # pragma: no cover - compiled
     """exp(x) in float32 for the x <= 0 of a softmax's shifted logits, within a few ulp of float32's exp, branch-free
     so that a loop of it vectorises (numba's np.exp on a scalar is a call into libm): x = n ln 2 + r, |r| <= ln 2 / 2,
-    a degree-7 polynomial for exp(r) (Cephes' expf) and 2^n from its bits. Below -87 it gives exp(-87), about 1.6e-38,
-    negligible beside a softmax's largest term, exp(0) = 1."""
-    x = max(x, np.float32(-87.0))
+    a degree-7 polynomial for exp(r) (Cephes' expf) and 2^n from its bits. x is clamped to [-87, 0]: below -87 it gives
+    exp(-87), about 1.6e-38, negligible beside a softmax's largest term, exp(0) = 1, and above 0 (only a row's
+    diagonal, 0 less the largest logit, which the caller zeroes afterwards) 1, so 2^n stays a normal float."""
+    x = min(max(x, np.float32(-87.0)), np.float32(0.0))
     n = np.floor(x * np.float32(1.44269504) + np.float32(0.5))
     r = x - n * np.float32(0.693359375) + n * np.float32(2.12194440e-4)  # ln 2 in two parts: r exact
     p = np.float32(1.9875691500e-4)

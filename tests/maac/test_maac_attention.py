@@ -107,3 +107,18 @@ def test_maac_parallel_attention_kernels_equal_the_serial_ones():
     for a, b in ((x0, x1), (w0, w1), (r0, r1), *zip(g0, g1)):
         np.testing.assert_array_equal(a, b)  # row by row the same code
     assert s1 == pytest.approx(s0, rel=1e-12)  # the logits' squares summed per chunk, then over chunks
+
+
+def test_maac_float32_softmax_exp_is_float32s_exp_to_a_few_ulp():
+    """The forward kernels' branch-free exp (float32 rows): as close to exp as numpy's float32 exp is (2e-7
+    relative) over the shifted logits' range; clamped to exp(-87) below -87 and to 1 above 0 (the diagonal's
+    placeholder)."""
+    import numpy as np
+
+    xs = np.concatenate([-np.geomspace(1e-8, 87.0, 3000), np.linspace(-87.0, 0.0, 3000), [0.0, -0.0]])
+    xs = xs.astype(np.float32)
+    ours = np.array([A._exp_nonpositive(x) for x in xs], dtype=np.float64)
+    exact = np.exp(xs.astype(np.float64))
+    assert np.max(np.abs(ours - exact) / exact) < 2e-7
+    assert A._exp_nonpositive(np.float32(-200.0)) == A._exp_nonpositive(np.float32(-87.0)) > 0
+    assert A._exp_nonpositive(np.float32(50.0)) == 1.0
