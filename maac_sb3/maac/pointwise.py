@@ -3,10 +3,11 @@
 Under bf16 autocast on CPU a layer's product comes out in bfloat16, and torch runs ``out.add_(bias)`` and
 ``leaky_relu_(out)`` after it as two passes whose element-wise kernels widen every element to float32 and round it
 back, at several times the cost of a copy of the product; its backward pass is two more (the LeakyReLU's gradient,
-then the bias's as a bf16 sum over the batch). These numba kernels make each one pass over the product's bits
-(uint16): forward they add the bias rounded to bf16, round the sum, apply the LeakyReLU and round again, the bits
-torch's two operators give; backward they round the LeakyReLU's gradient to bf16 as torch does and sum the bias's
-gradient from it in float32 (torch sums in bf16 and rounds the sum; the float32 sum is the more precise).
+then the bias's as a sum over the batch returned in bf16). These numba kernels make each one pass over the
+product's bits (uint16): forward they add the bias rounded to bf16, round the sum, apply the LeakyReLU and round
+again, the bits torch's two operators give; backward they round the LeakyReLU's gradient to bf16 as torch does and
+sum the bias's gradient from it in float32 (torch returns its sum rounded to bf16; the float32 sum is the more
+precise).
 tests/maac/test_maac_pointwise.py pins both.
 
 float32 and float64 layers keep torch's operators (a float32 version of these kernels did not speed up the float32
@@ -122,6 +123,7 @@ class _BiasLeakyReLU(th.autograd.Function):
         return out
 
     @staticmethod
+    @th.autograd.function.once_differentiable
     def backward(ctx, grad):
         (out,) = ctx.saved_tensors
         grad = grad.to(out.dtype).contiguous()
@@ -145,6 +147,8 @@ def serves(out: th.Tensor, bias: th.Tensor) -> bool:
 def bias_leaky_relu_(out: th.Tensor, bias: th.Tensor, slope: float = 0.01) -> th.Tensor:
     """``leaky_relu(out + bias, slope)`` in place in one pass, where :func:`serves` says so; differentiable in
     ``out`` and ``bias``."""
+    if out.dtype != th.bfloat16:  # the kernels read the product's bits as bf16's
+        raise TypeError(f"the fused pass takes a bf16 product, not {out.dtype}: see pointwise.serves")
     groups = bias.shape[0] if bias.dim() == 3 else 1
     if th.is_grad_enabled() and (out.requires_grad or bias.requires_grad):
         return _BiasLeakyReLU.apply(out, bias, slope, groups)

@@ -122,3 +122,17 @@ def test_maac_float32_softmax_exp_is_float32s_exp_to_a_few_ulp():
     assert np.max(np.abs(ours - exact) / exact) < 2e-7
     assert A._exp_nonpositive(np.float32(-200.0)) == A._exp_nonpositive(np.float32(-87.0)) > 0
     assert A._exp_nonpositive(np.float32(50.0)) == 1.0
+
+
+def test_maac_fused_attention_with_large_logits_matches_torch():
+    """Queries 30x larger: scaled logits in the hundreds, so most exps of the float32 softmax underflow to the clamp
+    (exp(-87)) and each row's weights are nearly one-hot; the weights and attended values still match torch's."""
+    q, k, v, _ = _inputs(6, 200, 4, 32, th.float32, seed=11)
+    q = (q.detach() * 30.0).requires_grad_()
+    mask = th.eye(6, dtype=th.bool).view(6, 1, 1, 6)
+    x0, w0, r0 = A.attention_torch(q, k, v, 4, mask)
+    x1, w1, r1 = A._FusedAttention.apply(q, k, v, 4)
+    th.testing.assert_close(w1, w0, rtol=1e-4, atol=1e-6)
+    th.testing.assert_close(x1, x0, rtol=1e-4, atol=1e-4)
+    th.testing.assert_close(r1, r0, rtol=1e-4, atol=0)
+    assert th.all(w1.diagonal(dim1=-2, dim2=-1) == 0) and (w1.amax(-1) > 0.99).float().mean() > 0.5

@@ -1,9 +1,9 @@
 """The fused bias add + LeakyReLU on bf16 products (maac_sb3/maac/pointwise.py) against torch's two bf16 operators.
 
 Forward: the same bits. Backward: the LeakyReLU's gradient the same bits, the bias's gradient summed in float32
-(torch sums in bf16), so within bf16 rounding of torch's and far closer to the exact sum. The critic under bf16
-autocast with the fused pass against the same critic with torch's operators: the same outputs and the same gradients
-but the biases'.
+(torch returns its sum rounded to bf16), so within bf16 rounding of torch's and far closer to the exact sum. The
+critic under bf16 autocast with the fused pass against the same critic with torch's operators: the same outputs and
+the same gradients but the biases'.
 """
 
 import pytest
@@ -55,7 +55,7 @@ def test_maac_fused_bias_leaky_relu_gives_torchs_bf16_bits(shape, bias_shape):
     exact = dx1.double().sum_to_size(bias_shape)  # the sum of the (shared) rounded gradient, exactly
     scale = dx1.double().abs().sum_to_size(bias_shape)  # float32 accumulation's error grows with the terms' size
     assert ((db1.double() - exact).abs() <= 1e-6 * scale)[finite].all()
-    assert ((db1.double() - db0.double()).abs() <= 1e-2 * scale)[finite].all()  # torch's bf16 sum
+    assert ((db1.double() - db0.double()).abs() <= 1e-2 * scale)[finite].all()  # torch's sum, rounded to bf16
 
 
 def test_maac_fused_bias_leaky_relu_without_gradients_writes_in_place():
@@ -67,6 +67,28 @@ def test_maac_fused_bias_leaky_relu_without_gradients_writes_in_place():
     with th.no_grad():
         result = pointwise.bias_leaky_relu_(out, bias)
     assert result.data_ptr() == out.data_ptr() and _same_bits(out, expected)
+
+
+def test_maac_fused_bias_leaky_relu_edge_values_give_torchs_bits():
+    """Values the random test's biases swamp: signed zeros and subnormals through the LeakyReLU (a zero bias), a sum
+    exactly cancelling (x = -bias), sums overflowing bf16 to infinity, and inf + (-inf)."""
+    big = 3.0e38
+    rows = th.tensor([SPECIAL,
+                      [1.0, -1.0, 2.5, -2.5, big, -big, big, 1e-39, -1e-39, float("inf"), float("-inf")]])
+    bias = th.tensor([[0.0] * len(SPECIAL), [-1.0, 1.0, -2.5, 2.5, big, -big, 0.0, 0.0, 0.0, float("-inf"),
+                                             float("inf")]])
+    product = rows.bfloat16().view(2, 1, -1).expand(2, 3, -1).contiguous()
+    bias = bias.view(2, 1, -1)
+    expected = F.leaky_relu(product.clone().add_(bias.bfloat16()), inplace=True)
+    out = product.clone()
+    with th.no_grad():
+        pointwise.bias_leaky_relu_(out, bias)
+    assert _same_bits(out, expected)
+
+
+def test_maac_fused_pass_refuses_other_dtypes():
+    with pytest.raises(TypeError, match="the fused pass takes a bf16 product, not torch.float32"):
+        pointwise.bias_leaky_relu_(th.zeros(2, 3, 4), th.zeros(2, 1, 4))
 
 
 def test_maac_fused_pass_serves_only_contiguous_cpu_bf16_products_with_float32_biases():
