@@ -1,7 +1,8 @@
 """Changes to the bf16 round, each against what it replaced, in one process: the bias add, the attention, the fused
-bias add and LeakyReLU.
+bias add and LeakyReLU, the attention's forward kernels with constant counts.
 
-    python benchmarks/maac_bf16_trial.py --change {bias,attention,pointwise} [--rounds 20] [--repeats 6]
+    python benchmarks/maac_bf16_trial.py --change {bias,attention,pointwise,constants} [--rounds 20] [--repeats 6]
+        [--float32]
 
 * ``bias``: under bf16 autocast the per-agent layers' products (``torch.bmm``) come out in bf16, and their float32
   bias was added in place (``out.add_(bias)``): torch then converts the whole (6, 1024, 128) output to float32,
@@ -13,12 +14,17 @@ bias add and LeakyReLU.
 * ``pointwise``: a layer's bias add and LeakyReLU after its bf16 product were torch's two in-place bf16 operators,
   each widening every element to float32 and rounding it back; ``policies.bias_leaky_relu_`` makes them one numba
   pass on the product's bits (maac_sb3/maac/pointwise.py), the same bits, and its backward one pass too.
+* ``constants``: the attention's forward kernels read the agent and head counts from the arrays at run time; they
+  are now built per (agents, heads) with both as compile-time constants (``attention._forward_kernels``), so LLVM
+  unrolls the loops over them. It serves float32 as well: ``--float32`` times the float32 round (``MAAC(bf16=False)``)
+  instead.
 
 The paper's sizes (benchmarks/maac_update.py's model, ``MAAC(bf16=True)``, a 100k buffer), the same sampled
 batches for both: blocks of ``--rounds`` update rounds alternate between before and after ``--repeats`` times, so
 the machine's drift hits both alike; the profiler then counts each one's copies per round.
 
-Writes benchmarks/results/maac_bf16_trial_CHANGE.md. Measure on a quiet machine (pause any training run).
+Writes benchmarks/results/maac_bf16_trial_CHANGE.md (``--float32``: maac_bf16_trial_CHANGE_float32.md). Measure on a
+quiet machine (pause any training run).
 """
 
 from __future__ import annotations
@@ -55,8 +61,15 @@ def two_operators(out: th.Tensor, bias: th.Tensor) -> th.Tensor:
     return th.nn.functional.leaky_relu(out.add_(matching(bias, out)), inplace=True)
 
 
+def runtime_counts(kernels):
+    """The forward kernels before, for ``attention._forward_kernels``'s place: ``kernels(0, 0)``, the counts read from
+    the arrays at run time, one build for every size."""
+    return lambda n, heads: kernels(0, 0)
+
+
 def variants(change: str):
     """(module, attribute, {label: value}) of one change, before first."""
+    from maac_sb3.maac import attention as A
     from maac_sb3.maac import policies as P
 
     if change == "bias":
@@ -65,21 +78,25 @@ def variants(change: str):
     if change == "pointwise":
         return P, "bias_leaky_relu_", {"torch's bf16 add_ and leaky_relu_ (before)": two_operators,
                                        "one fused pass (bias_leaky_relu_)": P.bias_leaky_relu_}
+    if change == "constants":
+        return A, "_forward_kernels", {"counts at run time (before)": runtime_counts(A._forward_kernels),
+                                       "counts as constants (_forward_kernels)": A._forward_kernels}
     return P, "attention", {"float32 kernels on float32 copies (before)": attention_on_copies,
                             "kernels on the bf16 bits (attention)": P.attention}
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--change", choices=("bias", "attention", "pointwise"), required=True)
+    p.add_argument("--change", choices=("bias", "attention", "pointwise", "constants"), required=True)
     p.add_argument("--rounds", type=int, default=20)
     p.add_argument("--repeats", type=int, default=6)
+    p.add_argument("--float32", action="store_true", help="time the float32 round instead (the changes serving both)")
     args = p.parse_args()
     th.set_num_threads(2)
     load = load_average()
     from torch.profiler import ProfilerActivity, profile
 
-    model = make_model(100_000, bf16=True)
+    model = make_model(100_000, bf16=not args.float32)
     fill_buffer(model, 100_000)
     data = [model.replay_buffer.sample(model.batch_size) for _ in range(args.rounds)]
     module, name, options = variants(args.change)
@@ -109,11 +126,13 @@ def main() -> None:
             calls[label] = sum(e.count for e in events) / 5
     finally:
         setattr(module, name, current)
-    lines = [f"# bf16 round: {args.change}, a trial", "",
+    precision = "float32" if args.float32 else "bf16"
+    lines = [f"# {precision} round: {args.change}, a trial", "",
              f"`python benchmarks/maac_bf16_trial.py --change {args.change} --rounds {args.rounds} --repeats "
-             f"{args.repeats}` on "
+             f"{args.repeats}{' --float32' if args.float32 else ''}` on "
              f"{cpu_name()}, 2 torch threads, torch {th.__version__}; batch {model.batch_size}, {model.n_agents} "
-             f"agents, under bf16 autocast. Load average before the run: {load}.", "",
+             f"agents, {'float32' if args.float32 else 'under bf16 autocast'}. Load average before the run: {load}.",
+             "",
              f"The update round, median of {args.rounds} rounds per block, {args.repeats} alternating blocks each, "
              "in one process on the same batches:", "",
              f"| {args.change} | block medians (ms) | median of blocks (ms) | copies per round (`aten::copy_`) | "
@@ -125,7 +144,8 @@ def main() -> None:
     before, after = (statistics.median(v) for v in medians.values())
     lines += ["", f"The round after the change: {100 * (after - before) / before:+.0f} %."]
     RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / f"maac_bf16_trial_{args.change}.md").write_text("\n".join(lines) + "\n")
+    suffix = "_float32" if args.float32 else ""
+    (RESULTS / f"maac_bf16_trial_{args.change}{suffix}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

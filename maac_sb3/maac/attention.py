@@ -21,6 +21,7 @@ take :func:`attention_torch`.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -66,13 +67,14 @@ def _exp_nonpositive(x):  # pragma: no cover - compiled
 
 
 @njit(inline="always", **_OPTS)
-def _forward_row(q, k, v, heads, scale, x, weights, raw, b):  # pragma: no cover - compiled
-    """Row b of the forward pass; returns its sum over i != j of the raw logits squared.
+def _forward_row(q, k, v, n, heads, scale, x, weights, raw, b):  # pragma: no cover - compiled
+    """Row b of the forward pass; returns its sum over i != j of the raw logits squared. ``n`` agents and ``heads``
+    heads: constants of the caller (:func:`_forward_kernels`), so that LLVM unrolls the short loops over them.
 
     float32 rows take their softmax in float32 with every exp of the row in one vectorised loop
     (:func:`_exp_nonpositive`); float64 rows (the loop-reference tests) in float64 with np.exp."""
-    n, _, hidden = q.shape
-    d = hidden // heads
+    d = q.shape[2] // heads
+    hidden = heads * d
     zero = q.dtype.type(0.0)
     lowest = q.dtype.type(-3.0e38)
     sq = 0.0
@@ -146,15 +148,6 @@ def _forward_row(q, k, v, heads, scale, x, weights, raw, b):  # pragma: no cover
     return sq
 
 
-def _forward_batch(q, k, v, heads, scale, x, weights, raw):  # pragma: no cover - compiled
-    """q, k, v, x: (N, B, H); weights, raw: (B, h, N, N). Returns the sum over rows, heads and i != j of the
-    raw logits squared."""
-    sq = 0.0
-    for b in range(q.shape[1]):
-        sq += _forward_row(q, k, v, heads, scale, x, weights, raw, b)
-    return sq
-
-
 @njit(inline="always", **_OPTS)
 def _backward_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b):  # pragma: no cover - compiled
     """Row b of the backward pass into dq, dk, dv (its slices zeroed first, then accumulated); ``g`` is (h, N)
@@ -221,18 +214,6 @@ def _backward_batch(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragm
 ROWS = 64  # batch rows per task of the parallel kernels
 
 
-def _forward_chunks(q, k, v, heads, scale, x, weights, raw):  # pragma: no cover - compiled
-    """``_forward_batch`` over chunks of ROWS rows on numba's threads (rows are independent)."""
-    n_chunks = (q.shape[1] + ROWS - 1) // ROWS
-    part = np.zeros(n_chunks)
-    for c in prange(n_chunks):
-        sq = 0.0
-        for b in range(c * ROWS, min(q.shape[1], (c + 1) * ROWS)):
-            sq += _forward_row(q, k, v, heads, scale, x, weights, raw, b)
-        part[c] = sq
-    return part.sum()
-
-
 def _backward_chunks(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragma: no cover - compiled
     """``_backward_batch`` over chunks of ROWS rows on numba's threads: a row writes only its own gradients."""
     n_chunks = (q.shape[1] + ROWS - 1) // ROWS
@@ -242,11 +223,9 @@ def _backward_chunks(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # prag
             _backward_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b)
 
 
-_forward_kernel = njit(**_OPTS)(_forward_batch)
 _backward_kernel = njit(**_OPTS)(_backward_batch)
 # batches of two chunks or more run on numba's threads, between torch's operators (each build is its own function:
 # numba caches a function by its name, not by ``parallel``; the bf16 builds below likewise)
-_forward_parallel = njit(parallel=True, **_OPTS)(_forward_chunks)
 _backward_parallel = njit(parallel=True, **_OPTS)(_backward_chunks)
 
 
@@ -281,13 +260,13 @@ def _narrow(bits, dst, b):  # pragma: no cover - compiled
 
 
 @njit(inline="always", **_OPTS)
-def _forward_bf16_row(q, k, v, heads, scale, x, weights, raw, b, bits):  # pragma: no cover - compiled
+def _forward_bf16_row(q, k, v, n, heads, scale, x, weights, raw, b, bits):  # pragma: no cover - compiled
     """``_forward_row`` of row b on bf16 bits (q, k, v, x uint16), through ``bits`` (4, N, 1, H) uint32 scratch."""
     f = bits.view(np.float32)
     _widen(q, bits[0], b)
     _widen(k, bits[1], b)
     _widen(v, bits[2], b)
-    sq = _forward_row(f[0], f[1], f[2], heads, scale, f[3], weights[b:b + 1], raw[b:b + 1], 0)
+    sq = _forward_row(f[0], f[1], f[2], n, heads, scale, f[3], weights[b:b + 1], raw[b:b + 1], 0)
     _narrow(bits[3], x, b)
     return sq
 
@@ -306,34 +285,12 @@ def _backward_bf16_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b, 
     _narrow(bits[6], dv, b)
 
 
-def _forward_bf16_batch(q, k, v, heads, scale, x, weights, raw):  # pragma: no cover - compiled
-    """``_forward_batch`` on bf16 bits: q, k, v, x (N, B, H) uint16; weights, raw (B, h, N, N) float32."""
-    bits = np.empty((4, q.shape[0], 1, q.shape[2]), np.uint32)
-    sq = 0.0
-    for b in range(q.shape[1]):
-        sq += _forward_bf16_row(q, k, v, heads, scale, x, weights, raw, b, bits)
-    return sq
-
-
 def _backward_bf16_batch(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragma: no cover - compiled
     """``_backward_batch`` on bf16 bits: q, k, v, dx in and dq, dk, dv out (N, B, H) uint16."""
     g = np.empty((weights.shape[1], q.shape[0]), dtype=np.float32)
     bits = np.empty((7, q.shape[0], 1, q.shape[2]), np.uint32)
     for b in range(q.shape[1]):
         _backward_bf16_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b, bits)
-
-
-def _forward_bf16_chunks(q, k, v, heads, scale, x, weights, raw):  # pragma: no cover - compiled
-    """``_forward_bf16_batch`` over chunks of ROWS rows on numba's threads, as ``_forward_chunks``."""
-    n_chunks = (q.shape[1] + ROWS - 1) // ROWS
-    part = np.zeros(n_chunks)
-    for c in prange(n_chunks):
-        bits = np.empty((4, q.shape[0], 1, q.shape[2]), np.uint32)  # each thread its own scratch
-        sq = 0.0
-        for b in range(c * ROWS, min(q.shape[1], (c + 1) * ROWS)):
-            sq += _forward_bf16_row(q, k, v, heads, scale, x, weights, raw, b, bits)
-        part[c] = sq
-    return part.sum()
 
 
 def _backward_bf16_chunks(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  # pragma: no cover - compiled
@@ -346,11 +303,68 @@ def _backward_bf16_chunks(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  #
             _backward_bf16_row(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv, g, b, bits)
 
 
-# (forward, backward) kernels by (bf16 bits, batch of two chunks or more)
-_KERNELS = {(False, False): (_forward_kernel, _backward_kernel), (False, True): (_forward_parallel, _backward_parallel),
-            (True, False): (njit(**_OPTS)(_forward_bf16_batch), njit(**_OPTS)(_backward_bf16_batch)),
-            (True, True): (njit(parallel=True, **_OPTS)(_forward_bf16_chunks),
-                           njit(parallel=True, **_OPTS)(_backward_bf16_chunks))}
+# backward kernels by (bf16 bits, batch of two chunks or more); the forward kernels by the same key from
+# _forward_kernels(n, heads)
+_BACKWARD = {(False, False): _backward_kernel, (False, True): _backward_parallel,
+             (True, False): njit(**_OPTS)(_backward_bf16_batch), (True, True): njit(parallel=True, **_OPTS)(
+                 _backward_bf16_chunks)}
+
+
+@functools.cache
+def _forward_kernels(n, heads):
+    """The forward kernels for ``n`` agents and ``heads`` heads, by (bf16 bits, batch of two chunks or more), with
+    both counts as compile-time constants (closure variables, which numba compiles as constants and hashes into its
+    cache key: each pair compiles once and is cached on disk). LLVM then unrolls the loops over agents and heads, the
+    softmax's above all (loops over 6 agents, 24 of them a row), where with runtime counts each short loop paid for
+    its vector set-up; the whole round -8 % in bf16 and -2 % in float32 (benchmarks/results/maac_bf16_trial_constants
+    and its _float32 twin). The backward kernels keep runtime counts: the same change made them slower in a scratch
+    timing. Each function a separate build (numba caches a function by its name, not by ``parallel``). ``_forward_kernels(0, 0)``
+    reads both counts from the arrays at run time instead: one build for every size, as the kernels were before
+    (benchmarks/maac_bf16_trial.py --change constants times one against the other)."""
+
+    def batch(q, k, v, scale, x, weights, raw):  # pragma: no cover - compiled
+        """q, k, v, x: (N, B, H); weights, raw: (B, h, N, N). Returns the sum over rows, heads and i != j of the
+        raw logits squared."""
+        sq = 0.0
+        for b in range(q.shape[1]):
+            sq += _forward_row(q, k, v, n or q.shape[0], heads or weights.shape[1], scale, x, weights, raw, b)
+        return sq
+
+    def chunks(q, k, v, scale, x, weights, raw):  # pragma: no cover - compiled
+        """``batch`` over chunks of ROWS rows on numba's threads (rows are independent)."""
+        n_chunks = (q.shape[1] + ROWS - 1) // ROWS
+        part = np.zeros(n_chunks)
+        for c in prange(n_chunks):
+            sq = 0.0
+            for b in range(c * ROWS, min(q.shape[1], (c + 1) * ROWS)):
+                sq += _forward_row(q, k, v, n or q.shape[0], heads or weights.shape[1], scale, x, weights, raw, b)
+            part[c] = sq
+        return part.sum()
+
+    def bf16_batch(q, k, v, scale, x, weights, raw):  # pragma: no cover - compiled
+        """``batch`` on bf16 bits: q, k, v, x (N, B, H) uint16; weights, raw (B, h, N, N) float32."""
+        bits = np.empty((4, q.shape[0], 1, q.shape[2]), np.uint32)
+        sq = 0.0
+        for b in range(q.shape[1]):
+            sq += _forward_bf16_row(q, k, v, n or q.shape[0], heads or weights.shape[1], scale, x, weights, raw, b,
+                                    bits)
+        return sq
+
+    def bf16_chunks(q, k, v, scale, x, weights, raw):  # pragma: no cover - compiled
+        """``bf16_batch`` over chunks of ROWS rows on numba's threads, as ``chunks``."""
+        n_chunks = (q.shape[1] + ROWS - 1) // ROWS
+        part = np.zeros(n_chunks)
+        for c in prange(n_chunks):
+            bits = np.empty((4, q.shape[0], 1, q.shape[2]), np.uint32)  # each thread its own scratch
+            sq = 0.0
+            for b in range(c * ROWS, min(q.shape[1], (c + 1) * ROWS)):
+                sq += _forward_bf16_row(q, k, v, n or q.shape[0], heads or weights.shape[1], scale, x, weights, raw,
+                                        b, bits)
+            part[c] = sq
+        return part.sum()
+
+    return {(False, False): njit(**_OPTS)(batch), (False, True): njit(parallel=True, **_OPTS)(chunks),
+            (True, False): njit(**_OPTS)(bf16_batch), (True, True): njit(parallel=True, **_OPTS)(bf16_chunks)}
 
 
 def _arrays(*tensors: th.Tensor) -> list[np.ndarray]:
@@ -372,8 +386,8 @@ class _FusedAttention(th.autograd.Function):
         x = th.empty_like(q)
         weights = th.empty(b, heads, n, n, dtype=th.float32 if bits else q.dtype)
         raw = th.empty_like(weights)
-        forward, _ = _KERNELS[bits, b >= 2 * ROWS]
-        sq = forward(*_arrays(q, k, v), heads, scale, *_arrays(x, weights, raw))
+        forward = _forward_kernels(n, heads)[bits, b >= 2 * ROWS]
+        sq = forward(*_arrays(q, k, v), scale, *_arrays(x, weights, raw))
         ctx.save_for_backward(q, k, v, weights, raw)
         ctx.scale, ctx.count = scale, b * (n - 1)
         ctx.mark_non_differentiable(weights)
@@ -385,7 +399,7 @@ class _FusedAttention(th.autograd.Function):
         dx = th.zeros_like(q) if dx is None else dx.detach().to(q.dtype).contiguous()
         reg = 0.0 if dlogit_sq is None else float(dlogit_sq) / ctx.count
         dq, dk, dv = th.empty_like(q), th.empty_like(k), th.empty_like(v)  # the kernels zero each row first
-        _, backward = _KERNELS[q.dtype == th.bfloat16, q.shape[1] >= 2 * ROWS]
+        backward = _BACKWARD[q.dtype == th.bfloat16, q.shape[1] >= 2 * ROWS]
         backward(*_arrays(q, k, v, weights, raw, dx), ctx.scale, reg, *_arrays(dq, dk, dv))
         return dq, dk, dv, None
 

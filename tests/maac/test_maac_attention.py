@@ -96,10 +96,11 @@ def test_maac_parallel_attention_kernels_equal_the_serial_ones():
 
     q, k, v, grad_x = (t.detach().numpy() for t in _inputs(6, 3 * A.ROWS + 5, 4, 32, th.float32, seed=3))
     outs = []
-    for fwd, bwd in ((A._forward_kernel, A._backward_kernel), (A._forward_parallel, A._backward_parallel)):
+    for parallel in (False, True):
+        fwd, bwd = A._forward_kernels(6, 4)[False, parallel], A._BACKWARD[False, parallel]
         x, w, raw = np.empty_like(q), np.empty((q.shape[1], 4, 6, 6), np.float32), np.empty((q.shape[1], 4, 6, 6),
                                                                                             np.float32)
-        sq = fwd(q, k, v, 4, 1 / np.sqrt(32), x, w, raw)
+        sq = fwd(q, k, v, 1 / np.sqrt(32), x, w, raw)
         grads = [np.full_like(q, np.nan) for _ in range(3)]  # the kernels overwrite every row
         bwd(q, k, v, w, raw, grad_x, 1 / np.sqrt(32), 0.01, *grads)
         outs.append((x, w, raw, sq, grads))
@@ -107,6 +108,26 @@ def test_maac_parallel_attention_kernels_equal_the_serial_ones():
     for a, b in ((x0, x1), (w0, w1), (r0, r1), *zip(g0, g1)):
         np.testing.assert_array_equal(a, b)  # row by row the same code
     assert s1 == pytest.approx(s0, rel=1e-12)  # the logits' squares summed per chunk, then over chunks
+
+
+@pytest.mark.parametrize("bits", [False, True])
+def test_maac_forward_kernels_with_constant_counts_equal_those_reading_them_at_run_time(bits):
+    """The forward kernels built with the agent and head counts as constants compute what the build reading them from
+    the arrays does (the benchmark's before, ``_forward_kernels(0, 0)``), to float32 round-off."""
+    import numpy as np
+
+    q, k, v, _ = (t.detach().bfloat16() if bits else t.detach() for t in _inputs(6, 3 * A.ROWS + 5, 4, 32,
+                                                                                   th.float32, seed=4))
+    outs = []
+    for counts in ((6, 4), (0, 0)):
+        x, w, raw = th.empty_like(q), th.empty(q.shape[1], 4, 6, 6), th.empty(q.shape[1], 4, 6, 6)
+        sq = A._forward_kernels(*counts)[bits, True](*A._arrays(q, k, v), 1 / np.sqrt(32), *A._arrays(x, w, raw))
+        outs.append((x.float(), w, raw, sq))
+    (x0, w0, r0, s0), (x1, w1, r1, s1) = outs
+    th.testing.assert_close(r1, r0, rtol=1e-6, atol=1e-5)
+    th.testing.assert_close(w1, w0, rtol=1e-6, atol=1e-6)
+    th.testing.assert_close(x1, x0, rtol=1e-2 if bits else 1e-6, atol=1e-2 if bits else 1e-5)  # bf16: one rounding
+    assert s1 == pytest.approx(s0, rel=1e-6)
 
 
 def test_maac_float32_softmax_exp_is_float32s_exp_to_a_few_ulp():
