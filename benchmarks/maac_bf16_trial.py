@@ -90,8 +90,11 @@ def main() -> None:
     p.add_argument("--change", choices=("bias", "attention", "pointwise", "constants"), required=True)
     p.add_argument("--rounds", type=int, default=20)
     p.add_argument("--repeats", type=int, default=6)
-    p.add_argument("--float32", action="store_true", help="time the float32 round instead (the changes serving both)")
+    p.add_argument("--float32", action="store_true", help="time the float32 round instead (--change constants only: "
+                   "the other changes are bf16's alone)")
     args = p.parse_args()
+    if args.float32 and args.change != "constants":
+        p.error(f"--change {args.change} changes the bf16 round only; --float32 goes with --change constants")
     th.set_num_threads(2)
     load = load_average()
     from torch.profiler import ProfilerActivity, profile

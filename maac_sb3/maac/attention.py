@@ -69,12 +69,13 @@ def _exp_nonpositive(x):  # pragma: no cover - compiled
 @njit(inline="always", **_OPTS)
 def _forward_row(q, k, v, n, heads, scale, x, weights, raw, b):  # pragma: no cover - compiled
     """Row b of the forward pass; returns its sum over i != j of the raw logits squared. ``n`` agents and ``heads``
-    heads: constants of the caller (:func:`_forward_kernels`), so that LLVM unrolls the short loops over them.
+    heads (``q.shape[0]`` and ``weights.shape[1]``): the compile-time constants of :func:`_forward_kernels`'s builds,
+    so that LLVM unrolls the short loops over them (values read at run time in its ``(0, 0)`` build).
 
     float32 rows take their softmax in float32 with every exp of the row in one vectorised loop
     (:func:`_exp_nonpositive`); float64 rows (the loop-reference tests) in float64 with np.exp."""
-    d = q.shape[2] // heads
-    hidden = heads * d
+    hidden = q.shape[2]
+    d = hidden // heads
     zero = q.dtype.type(0.0)
     lowest = q.dtype.type(-3.0e38)
     sq = 0.0
@@ -306,21 +307,22 @@ def _backward_bf16_chunks(q, k, v, weights, raw, dx, scale, reg, dq, dk, dv):  #
 # backward kernels by (bf16 bits, batch of two chunks or more); the forward kernels by the same key from
 # _forward_kernels(n, heads)
 _BACKWARD = {(False, False): _backward_kernel, (False, True): _backward_parallel,
-             (True, False): njit(**_OPTS)(_backward_bf16_batch), (True, True): njit(parallel=True, **_OPTS)(
-                 _backward_bf16_chunks)}
+             (True, False): njit(**_OPTS)(_backward_bf16_batch),
+             (True, True): njit(parallel=True, **_OPTS)(_backward_bf16_chunks)}
 
 
 @functools.cache
 def _forward_kernels(n, heads):
-    """The forward kernels for ``n`` agents and ``heads`` heads, by (bf16 bits, batch of two chunks or more), with
-    both counts as compile-time constants (closure variables, which numba compiles as constants and hashes into its
-    cache key: each pair compiles once and is cached on disk). LLVM then unrolls the loops over agents and heads, the
-    softmax's above all (loops over 6 agents, 24 of them a row), where with runtime counts each short loop paid for
-    its vector set-up; the whole round -8 % in bf16 and -2 % in float32 (benchmarks/results/maac_bf16_trial_constants
-    and its _float32 twin). The backward kernels keep runtime counts: the same change made them slower in a scratch
-    timing. Each function a separate build (numba caches a function by its name, not by ``parallel``). ``_forward_kernels(0, 0)``
-    reads both counts from the arrays at run time instead: one build for every size, as the kernels were before
-    (benchmarks/maac_bf16_trial.py --change constants times one against the other)."""
+    """The forward kernels for arrays of ``n`` agents and ``heads`` heads (no check: the caller takes both from the
+    arrays), by (bf16 bits, batch of two chunks or more), with both counts as compile-time constants (closure
+    variables, which numba compiles as constants and hashes into its cache key: each pair compiles once and is cached
+    on disk). LLVM then unrolls the loops over agents and heads, the softmax's above all (four loops over the agents
+    for each (head, agent) pair of a row), where with runtime counts each short loop paid for its vector set-up: the
+    bf16 round -8 %, the float32 round inside the host's noise (benchmarks/results/maac_bf16_trial_constants.md,
+    maac_bf16_trial_constants_float32.md). The backward kernels keep runtime counts: the same change made them slower
+    in a scratch timing. Each function a separate build (numba caches a function by its name, not by ``parallel``).
+    ``_forward_kernels(0, 0)`` reads both counts from the arrays at run time instead: one build for every size, as
+    the kernels were before (benchmarks/maac_bf16_trial.py --change constants times one against the other)."""
 
     def batch(q, k, v, scale, x, weights, raw):  # pragma: no cover - compiled
         """q, k, v, x: (N, B, H); weights, raw: (B, h, N, N). Returns the sum over rows, heads and i != j of the
