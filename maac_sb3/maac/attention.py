@@ -322,7 +322,8 @@ def _forward_kernels(n, heads):
     maac_bf16_trial_constants_float32.md). The backward kernels keep runtime counts: the same change made them slower
     in a scratch timing. Each function a separate build (numba caches a function by its name, not by ``parallel``).
     ``_forward_kernels(0, 0)`` reads both counts from the arrays at run time instead: one build for every size, as
-    the kernels were before (benchmarks/maac_bf16_trial.py --change constants times one against the other)."""
+    the kernels were before (benchmarks/maac_bf16_trial.py --change constants times one against the other); batches
+    under two chunks take its serial kernels."""
 
     def batch(q, k, v, scale, x, weights, raw):  # pragma: no cover - compiled
         """q, k, v, x: (N, B, H); weights, raw: (B, h, N, N). Returns the sum over rows, heads and i != j of the
@@ -388,7 +389,10 @@ class _FusedAttention(th.autograd.Function):
         x = th.empty_like(q)
         weights = th.empty(b, heads, n, n, dtype=th.float32 if bits else q.dtype)
         raw = th.empty_like(weights)
-        forward = _forward_kernels(n, heads)[bits, b >= 2 * ROWS]
+        # batches of two chunks or more (training's) on numba's threads, built for their counts; smaller ones (tests,
+        # small worlds) on the one serial build for every size, not worth a compile per size
+        parallel = b >= 2 * ROWS
+        forward = _forward_kernels(*((n, heads) if parallel else (0, 0)))[bits, parallel]
         sq = forward(*_arrays(q, k, v), scale, *_arrays(x, weights, raw))
         ctx.save_for_backward(q, k, v, weights, raw)
         ctx.scale, ctx.count = scale, b * (n - 1)
