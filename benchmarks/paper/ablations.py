@@ -47,6 +47,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     for n in n96_spu200_s1 n96_spu200_s2; do  # does 96 training resources beat 48 at the paper code's rate?
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
+    python benchmarks/paper/ablations.py --train n96 --skip-evaluation  # and at the reference's rate?
     python benchmarks/paper/ablations.py --grid-only
 
 Every row trained before the presets took ``bf16: auto`` trained in float32 (its config.yml has no bf16 key); on a CPU
@@ -127,6 +128,9 @@ ABLATIONS = {
     "n96_spu200": grid("96 training resources, 4 rounds per 200 transitions", "n_resources:96"),
     "n48": grid("48 training resources, the reference's update rate (4 rounds per 100 transitions)",
                 "n_resources:48", params=()),
+    "n96": grid("96 training resources, the reference's update rate (4 rounds per 100 transitions): at the paper "
+                "code's rate 96 beat 48 on three seeds; does it beat the preset (n48) at the preset's rate?",
+                "n_resources:96", params=()),
     # beyond the paper (issue: learned foragers that search and come back), against the grid's centre
     "n48_spu200_site": grid("the centre plus site memory: each robot observes its last pick-up site and how rich it "
                             "was (world option site_memory; tested with it too)", "n_resources:48",
