@@ -1,7 +1,7 @@
 """Where a MAAC update round's time goes, and the floor its matmuls set at the round's own shapes.
 
     python benchmarks/maac_round_profile.py [--rounds 20] [--threads 2] [--buffer-size 100000] [--bf16] [--mkl]
-        [--name maac_round_profile]
+        [--batch-size 1024] [--name maac_round_profile]
 
 The round is ``MAAC.update_round`` on the paper's sizes (benchmarks/maac_update.py's model and buffer). Two
 measurements, in one process:
@@ -18,6 +18,9 @@ measurements, in one process:
   the round under ``MAAC(bf16=True)``'s autocast, whose forward products and their gradients run in bfloat16),
   on the library the round's float32 products ran on (oneDNN where ``MAAC(onednn_float32=True)``, the default,
   moves them there; ``--mkl``: the round and the floor on torch's own choice).
+
+``--batch-size`` samples fewer rows a round than the paper's 1024: at a handful of rows the round costs what does not
+shrink with the batch (operator dispatch, autograd, the optimisers, products that read whole weights for few rows).
 
 Writes benchmarks/results/NAME.md (``--name``, default maac_round_profile, with ``--bf16``
 maac_round_profile_bf16). Measure on a quiet machine (pause any training run).
@@ -104,6 +107,7 @@ def main() -> None:
     p.add_argument("--bf16", action="store_true", help="profile the round under MAAC(bf16=True)'s autocast")
     p.add_argument("--mkl", action="store_true", help="float32 matmuls on torch's choice (MAAC(onednn_float32="
                    "False)) where the default moves them to oneDNN")
+    p.add_argument("--batch-size", type=int, default=None, help="rows a round (default the model's, the paper's 1024)")
     p.add_argument("--name", default=None, help="results file name (default maac_round_profile[_bf16])")
     args = p.parse_args()
     out_name = args.name or ("maac_round_profile_bf16" if args.bf16 else "maac_round_profile")
@@ -113,6 +117,8 @@ def main() -> None:
         onednn_float32_matmuls
 
     model = make_model(args.buffer_size, bf16=args.bf16)
+    if args.batch_size:
+        model.batch_size = args.batch_size
     model.onednn_float32 = not args.mkl
     library = float32_matmul_library(model.onednn_float32) or "torch's choice"
     fill_buffer(model, args.buffer_size)
@@ -132,6 +138,7 @@ def main() -> None:
     lines = ["# MAAC update round: where the time goes", "",
              f"`python benchmarks/maac_round_profile.py --rounds {args.rounds} --threads {args.threads} "
              f"--buffer-size {args.buffer_size}{' --bf16' if args.bf16 else ''}{' --mkl' if args.mkl else ''}"
+             f"{f' --batch-size {args.batch_size}' if args.batch_size else ''}"
              f"{f' --name {args.name}' if args.name else ''}` on "
              f"{cpu_name()}, "
              f"{args.threads} torch threads, torch "
