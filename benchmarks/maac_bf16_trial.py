@@ -1,8 +1,8 @@
 """Changes to the bf16 round, each against what it replaced, in one process: the bias add, the attention, the fused
-bias add and LeakyReLU, the attention's forward kernels with constant counts.
+bias add and LeakyReLU, the attention's forward kernels with constant counts, the observations cast once.
 
-    python benchmarks/maac_bf16_trial.py --change {bias,attention,pointwise,constants} [--rounds 20] [--repeats 6]
-        [--float32]
+    python benchmarks/maac_bf16_trial.py --change {bias,attention,pointwise,constants,precast} [--rounds 20]
+        [--repeats 6] [--float32]
 
 * ``bias``: under bf16 autocast the per-agent layers' products (``torch.bmm``) come out in bf16, and their float32
   bias was added in place (``out.add_(bias)``): torch then converts the whole (6, 1024, 128) output to float32,
@@ -18,6 +18,10 @@ bias add and LeakyReLU, the attention's forward kernels with constant counts.
   are now built per (agents, heads) with both as compile-time constants (``attention._forward_kernels``), so LLVM
   unrolls the loops over them. It serves float32 as well: ``--float32`` times the float32 round (``MAAC(bf16=False)``)
   instead.
+* ``precast``: the normalised observations reached the networks in float32, and autocast cast them to bf16 in each
+  of the five first layers that read them (two critic encoders and the actor, target networks included), the critic's
+  after concatenating them with the actions in float32; ``MAAC.prepare_batch`` now casts them once per batch
+  (``policies.in_dtype``) and the critic concatenates in bf16. The same bits.
 
 The paper's sizes (benchmarks/maac_update.py's model, ``MAAC(bf16=True)``, a 100k buffer), the same sampled
 batches for both: blocks of ``--rounds`` update rounds alternate between before and after ``--repeats`` times, so
@@ -67,9 +71,15 @@ def runtime_counts(kernels):
     return lambda n, heads: kernels(0, 0)
 
 
+def as_they_are(moments, dtype):
+    """The batch statistics before: the normalised observations left in float32 for autocast to cast."""
+    return moments
+
+
 def variants(change: str):
     """(module, attribute, {label: value}) of one change, before first."""
     from maac_sb3.maac import attention as A
+    from maac_sb3.maac import maac as M
     from maac_sb3.maac import policies as P
 
     if change == "bias":
@@ -78,6 +88,9 @@ def variants(change: str):
     if change == "pointwise":
         return P, "bias_leaky_relu_", {"torch's bf16 add_ and leaky_relu_ (before)": two_operators,
                                        "one fused pass (bias_leaky_relu_)": P.bias_leaky_relu_}
+    if change == "precast":
+        return M, "in_dtype", {"cast in each first layer (before)": as_they_are,
+                               "cast once per batch (in_dtype)": P.in_dtype}
     if change == "constants":
         return A, "_forward_kernels", {"counts at run time (before)": runtime_counts(A._forward_kernels),
                                        "counts as constants (_forward_kernels)": A._forward_kernels}
@@ -87,7 +100,7 @@ def variants(change: str):
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--change", choices=("bias", "attention", "pointwise", "constants"), required=True)
+    p.add_argument("--change", choices=("bias", "attention", "pointwise", "constants", "precast"), required=True)
     p.add_argument("--rounds", type=int, default=20)
     p.add_argument("--repeats", type=int, default=6)
     p.add_argument("--float32", action="store_true", help="time the float32 round instead (--change constants only: "

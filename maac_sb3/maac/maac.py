@@ -26,7 +26,7 @@ from maac_sb3.common.perf import flush_denormals, keep_freed_memory, onednn_floa
 from maac_sb3.maac.buffers import MAACReplayBuffer, MAACReplayBufferSamples
 from maac_sb3.maac.demonstrations import DEMONSTRATORS
 from maac_sb3.maac.policies import (BatchMoments, MAACPolicy, PolicySample, actor_parameters_per_agent_clip,
-                                    attention_entropy, batch_moments, sample_actions)
+                                    attention_entropy, batch_moments, in_dtype, sample_actions)
 from mpe_foraging.lookup import world_of, world_record
 
 SelfMAAC = TypeVar("SelfMAAC", bound="MAAC")
@@ -356,8 +356,11 @@ class MAAC(OffPolicyAlgorithm):
         next_obs = data.next_observations.transpose(0, 1).contiguous()
         actions = data.actions.T  # (N, B)
         # one set of batch statistics per batch serves every BatchNorm that sees it (critic, actor, targets)
+        moments, next_moments = batch_moments(obs), batch_moments(next_obs)
+        if self.bf16_active:  # cast once here what autocast would cast in each of the five first layers that read it
+            moments, next_moments = in_dtype(moments, th.bfloat16), in_dtype(next_moments, th.bfloat16)
         return Batch(obs, next_obs, actions, F.one_hot(actions, self.n_actions).float(), self.agent_rewards(data),
-                     1.0 - data.dones.view(1, -1), batch_moments(obs), batch_moments(next_obs))
+                     1.0 - data.dones.view(1, -1), moments, next_moments)
 
     def alpha(self) -> float:
         """The entropy weight now: 1 / reward_scale, or with ``reward_scale_final`` 1 / (reward_scale x

@@ -76,7 +76,7 @@ class AgentLinear(nn.Module):
 class BatchMoments(NamedTuple):
     """A batch normalised per agent and feature over its batch axis, with the statistics used."""
 
-    normalized: th.Tensor  # (N, B, F)
+    normalized: th.Tensor  # (N, B, F); bf16 in MAAC's update under bf16 autocast (MAAC.prepare_batch)
     mean: th.Tensor  # (N, 1, F)
     var: th.Tensor  # (N, 1, F) biased (population) variance, as BatchNorm normalises with
 
@@ -93,6 +93,12 @@ def batch_moments(x: th.Tensor, eps: float = BN_EPS) -> BatchMoments:
     centred = x - mean
     var = centred.square().sum(1, keepdim=True) / b
     return BatchMoments(centred * th.rsqrt(var + eps), mean, var)
+
+
+def in_dtype(moments: BatchMoments, dtype: th.dtype) -> BatchMoments:
+    """``moments`` with its normalised batch in ``dtype``, the statistics as they are: bf16 for an update under bf16
+    autocast, whose first layers would each cast it again (the same bits: a cast is a cast)."""
+    return moments if moments.normalized.dtype == dtype else moments._replace(normalized=moments.normalized.to(dtype))
 
 
 def onehot_moments(onehot: th.Tensor, eps: float = BN_EPS) -> th.Tensor:
@@ -229,8 +235,10 @@ class AttentionCritic(nn.Module):
         hidden = self.hidden_dim
         obs_n = (moments if moments is not None else batch_moments(obs)).normalized
         act_in = onehot_moments(actions_onehot) if self.normalize_actions else actions_onehot
-        # in-place leaky ReLUs: the matmuls before them do not need their outputs for the backward pass
-        e = self.sa_encoder(th.cat([obs_n, act_in], dim=-1), leaky_relu=True)  # (N, B, H)
+        # in-place leaky ReLUs: the matmuls before them do not need their outputs for the backward pass. The actions
+        # in the observations' dtype: bf16 where MAAC hands the normalised observations over cast (prepare_batch),
+        # so the concatenation is bf16 as autocast would have cast it, not float32 cast again
+        e = self.sa_encoder(th.cat([obs_n, act_in.to(obs_n.dtype)], dim=-1), leaky_relu=True)  # (N, B, H)
         s = self.s_encoder(obs_n, leaky_relu=True)  # (N, B, H)
         keys = self.key(e)
         # the value map on the (N B, H) rows: its product is then the tensor itself, not a 3-D view of it, so the

@@ -68,6 +68,33 @@ def test_maac_bf16_update_round_runs_end_to_end():
     assert all(not th.equal(b, p) for b, p in zip(before, after))
 
 
+def test_maac_bf16_batch_casts_the_observations_once_with_the_bits_autocast_gives():
+    """Under bf16 the update's batch carries its normalised observations in bf16, cast once (prepare_batch), and every
+    network that reads them computes the bits it computes on the float32 ones that autocast casts itself: the
+    actors, the critics (which concatenate them with the actions in bf16) and their targets; float32 batches stay
+    float32."""
+    from maac_sb3.maac.policies import batch_moments
+    from tests.maac.helpers import fill_buffer, small_model
+
+    model = small_model(bf16=True, batch_size=32)
+    fill_buffer(model)
+    batch = model.prepare_batch(model.replay_buffer.sample(model.batch_size))
+    assert batch.moments.normalized.dtype == batch.next_moments.normalized.dtype == th.bfloat16
+    float32 = batch._replace(moments=batch_moments(batch.obs), next_moments=batch_moments(batch.next_obs))
+    assert th.equal(batch.moments.mean, float32.moments.mean) and th.equal(batch.moments.var, float32.moments.var)
+    outs = []
+    with th.no_grad(), model._autocast():
+        for b in (batch, float32):
+            outs.append([model.actor(b.obs, b.moments), model.actor_target(b.next_obs, b.next_moments),
+                         *model.critic(b.obs, b.onehot, b.moments)[:2],
+                         *model.critic_target(b.next_obs, b.onehot, b.next_moments)[:2]])
+    for ours, autocasts in zip(*outs):
+        assert th.equal(ours, autocasts)
+    plain = small_model(batch_size=32)
+    fill_buffer(plain)
+    assert plain.prepare_batch(plain.replay_buffer.sample(32)).moments.normalized.dtype == th.float32
+
+
 def test_maac_bf16_bias_add_stays_in_the_products_dtype():
     """Under bf16 autocast a per-agent layer adds its bias in bf16 (the float32 bias added in place into a bf16
     product made torch convert the whole product to float32 and back: two big copies per layer); in float32 the
