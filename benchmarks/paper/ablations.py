@@ -48,6 +48,8 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
     for n in n96_spu200_s1 n96_spu200_s2; do  # does 96 training resources beat 48 at the paper code's rate?
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n96 --skip-evaluation  # and at the reference's rate?
+    for n in n96_s1 n96_s2; do  # its seeds, if it is to be stated against n48's five
+        python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --grid-only
 
 Every row trained before the presets took ``bf16: auto`` trained in float32 (its config.yml has no bf16 key); on a CPU
@@ -247,7 +249,7 @@ ABLATIONS = {
 }
 # training seeds 1 and 2 of the rows that lead, so a difference counts only beyond the spread between seeds
 for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal", "n48_plan", "test_world_lookahead_bc",
-              "test_world_lookahead_site3_plan_bc", "n48_spu50", "n96_spu200"):
+              "test_world_lookahead_site3_plan_bc", "n48_spu50", "n96_spu200", "n96"):
     for _seed in (1, 2):
         ABLATIONS[f"{_base}_s{_seed}"] = replace(ABLATIONS[_base], note=f"{ABLATIONS[_base].note}; training seed "
                                                  f"{_seed}", seed=_seed)
