@@ -18,10 +18,10 @@ bias add and LeakyReLU, the attention's forward kernels with constant counts, th
   are now built per (agents, heads) with both as compile-time constants (``attention._forward_kernels``), so LLVM
   unrolls the loops over them. It serves float32 as well: ``--float32`` times the float32 round (``MAAC(bf16=False)``)
   instead.
-* ``precast``: the normalised observations reached the networks in float32, and autocast cast them to bf16 in each
-  of the five first layers that read them (two critic encoders and the actor, target networks included), the critic's
-  after concatenating them with the actions in float32; ``MAAC.prepare_batch`` now casts them once per batch
-  (``policies.in_dtype``) and the critic concatenates in bf16. The same bits.
+* ``precast``: the normalised observations reached the networks in float32, and autocast cast them to bf16 in every
+  first layer that read them (the critics' two encoders and the actors' first layers, targets included: eight casts a
+  round), the critic's after concatenating them with the actions in float32; ``MAAC.prepare_batch`` now casts them
+  once per batch (``policies.in_dtype``) and the critic concatenates in bf16. The same bits.
 
 The paper's sizes (benchmarks/maac_update.py's model, ``MAAC(bf16=True)``, a 100k buffer), the same sampled
 batches for both: blocks of ``--rounds`` update rounds alternate between before and after ``--repeats`` times, so

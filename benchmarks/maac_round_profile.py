@@ -110,6 +110,8 @@ def main() -> None:
     p.add_argument("--batch-size", type=int, default=None, help="rows a round (default the model's, the paper's 1024)")
     p.add_argument("--name", default=None, help="results file name (default maac_round_profile[_bf16])")
     args = p.parse_args()
+    if args.batch_size is not None and args.batch_size < 1:
+        p.error(f"--batch-size must be at least 1, not {args.batch_size}")
     out_name = args.name or ("maac_round_profile_bf16" if args.bf16 else "maac_round_profile")
     th.set_num_threads(args.threads)
     load_before = load_average()

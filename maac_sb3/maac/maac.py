@@ -357,7 +357,7 @@ class MAAC(OffPolicyAlgorithm):
         actions = data.actions.T  # (N, B)
         # one set of batch statistics per batch serves every BatchNorm that sees it (critic, actor, targets)
         moments, next_moments = batch_moments(obs), batch_moments(next_obs)
-        if self.bf16_active:  # cast once here what autocast would cast in each of the five first layers that read it
+        if self.bf16_active:  # cast once here what autocast would cast in every first layer that reads it (8 a round)
             moments, next_moments = in_dtype(moments, th.bfloat16), in_dtype(next_moments, th.bfloat16)
         return Batch(obs, next_obs, actions, F.one_hot(actions, self.n_actions).float(), self.agent_rewards(data),
                      1.0 - data.dones.view(1, -1), moments, next_moments)

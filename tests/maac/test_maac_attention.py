@@ -91,13 +91,15 @@ def test_maac_bf16_rounding_is_torchs():
 
 
 def test_maac_parallel_attention_kernels_equal_the_serial_ones():
-    """Batches of two chunks of rows or more take the parallel kernels: the same rows, on numba's threads."""
+    """The parallel kernels run the serial kernels' rows on numba's threads: the same bits from the same build (here
+    the one with runtime counts, which batches under two chunks take; training's batches take the parallel build with
+    constant counts, equal to it to round-off: the next test)."""
     import numpy as np
 
     q, k, v, grad_x = (t.detach().numpy() for t in _inputs(6, 3 * A.ROWS + 5, 4, 32, th.float32, seed=3))
     outs = []
     for parallel in (False, True):
-        fwd, bwd = A._forward_kernels(6, 4)[False, parallel], A._BACKWARD[False, parallel]
+        fwd, bwd = A._forward_kernels(0, 0)[False, parallel], A._BACKWARD[False, parallel]
         x, w, raw = np.empty_like(q), np.empty((q.shape[1], 4, 6, 6), np.float32), np.empty((q.shape[1], 4, 6, 6),
                                                                                             np.float32)
         sq = fwd(q, k, v, 1 / np.sqrt(32), x, w, raw)
