@@ -11,7 +11,10 @@ run on the same buffer:
 * ``batched float32``: ``maac_sb3.MAAC.update_round`` (the default; its matmuls on oneDNN where MKL is off its
   fast path, ``MAAC(onednn_float32=True)``), and beside it the same round on torch's own choice of library
   (``onednn_float32=False``: MKL), which is the default row where the two are the same;
-* ``batched bf16 autocast``: the same under ``MAAC(bf16=True)`` (AMX matmuls), an option;
+* ``batched bf16 autocast``: the same under ``MAAC(bf16=True)`` (AMX matmuls), an option; only where the CPU has
+  bf16 matrix instructions (``has_bf16_matmul``), or with ``--emulated-bf16``: elsewhere torch emulates bf16 products,
+  on an AVX2-only CPU at about 1 GFLOP/s, so its rows and learning check would run for hours (the results file then
+  gives a small emulated product's rate instead);
 * the reference buffer's per-sample cost of standardising rewards over the whole filled buffer, which our
   buffer replaces with running sums (reported, not part of any round above).
 
@@ -35,7 +38,7 @@ from pathlib import Path
 import numpy as np
 import torch as th
 
-from maac_sb3.common.machine import bf16_hardware, cpu_name, load_average
+from maac_sb3.common.machine import bf16_hardware, cpu_name, has_bf16_matmul, load_average
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
@@ -73,10 +76,10 @@ def median_ms(fn, rounds: int, warmup: int = 3) -> tuple[float, float]:
     return statistics.median(times) * 1e3, min(times) * 1e3
 
 
-def matmul_peak_gflops(dtype: th.dtype = th.float32) -> float:
-    a, b = th.randn(2048, 2048, dtype=dtype), th.randn(2048, 2048, dtype=dtype)
-    ms, best = median_ms(lambda: a @ b, 20)
-    return 2 * 2048**3 / (best * 1e-3) / 1e9
+def matmul_peak_gflops(dtype: th.dtype = th.float32, size: int = 2048, rounds: int = 20) -> float:
+    a, b = th.randn(size, size, dtype=dtype), th.randn(size, size, dtype=dtype)
+    ms, best = median_ms(lambda: a @ b, rounds, warmup=min(3, rounds))
+    return 2 * size**3 / (best * 1e-3) / 1e9
 
 
 def make_model(buffer_size: int, bf16: bool = False):
@@ -147,6 +150,8 @@ def learning_check(bf16: bool, seeds=(0, 1)) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer rounds, small buffer, no learning check")
+    parser.add_argument("--emulated-bf16", action="store_true",
+                        help="time the bf16 round and its learning check where the CPU emulates bf16 (hours)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--rounds", type=int, default=30, help="timed rounds per row")
     parser.add_argument("--buffer-size", type=int, default=1_000_000)
@@ -166,7 +171,9 @@ def main() -> None:
     onednn = onednn_float32_available()  # its first-use check runs here, not inside the counted round
     with onednn_float32_matmuls():  # the peak on the library the default round's float32 products run on
         peak = matmul_peak_gflops()
-    peak_bf16 = matmul_peak_gflops(th.bfloat16)  # emulated (slow) where the CPU has no bf16 matrix instructions
+    bf16_rows = has_bf16_matmul() or args.emulated_bf16
+    # emulated where the CPU has no bf16 matrix instructions: a 2048² product takes seconds there, so a small one
+    peak_bf16 = matmul_peak_gflops(th.bfloat16) if has_bf16_matmul() else matmul_peak_gflops(th.bfloat16, 512, 3)
     model = make_model(args.buffer_size)
     fill_buffer(model, args.buffer_size)
     keep_freed_memory()  # as MAAC.train does before its first round
@@ -195,10 +202,13 @@ def main() -> None:
         row("batched float32, torch's matmuls", *mkl, "float32, matmuls on MKL (onednn_float32=False)",
             is_round=True)
         model.onednn_float32 = True
-    model.bf16 = True
-    bf16 = median_ms(lambda: model.update_round(model.replay_buffer.sample(model.batch_size)), args.rounds)
-    row("batched bf16 autocast (option)", *bf16, "bf16 matmuls", is_round=True)
-    model.bf16 = False
+    bf16 = None
+    if bf16_rows:
+        model.bf16 = True
+        bf16 = median_ms(lambda: model.update_round(model.replay_buffer.sample(model.batch_size)), args.rounds)
+        row("batched bf16 autocast (option)", *bf16, "bf16 matmuls" if has_bf16_matmul() else "bf16, emulated",
+            is_round=True)
+        model.bf16 = False
     sample = median_ms(lambda: model.replay_buffer.sample(model.batch_size), args.rounds)
     row("  of which: sample (running sums)", *sample, "sample only, included in the rounds above")
     rew = model.replay_buffer.agent_rewards[: model.replay_buffer.size()].reshape(-1, model.n_agents)
@@ -212,7 +222,7 @@ def main() -> None:
           f"{train['paper_hours']:.2f} h")
     loop_hours = PAPER_ROUNDS * loop_ms[0] / 1e3 / 3600
     learning = {}
-    if not args.quick:
+    if not args.quick and bf16_rows:
         for flag in (False, True):
             learning[flag] = learning_check(flag)
             print(f"  learning check bf16={flag}: collected {learning[flag]:.2f} per 50-step episode (2 seeds)")
@@ -223,6 +233,7 @@ def main() -> None:
         writer.writeheader()
         writer.writerows(rows)
     command = "python benchmarks/maac_update.py" + (" --quick" if args.quick else "") + \
+        (" --emulated-bf16" if args.emulated_bf16 else "") + \
         (f" --name {args.name}" if args.name != "maac_update" else "")
     lines = [
         "# MAAC update round: batched vs per-agent loop",
@@ -231,10 +242,15 @@ def main() -> None:
         f"buffer of {args.buffer_size:,} transitions; batch 1024, 6 agents, obs 50, 5 actions, hidden 128, 4 heads.",
         f"One round = {flops / 1e9:.2f} GFLOP (torch.utils.flop_counter); float32 matmul peak measured in the same "
         f"run{' (on oneDNN, as the default round runs them)' if onednn else ''}: {peak:.0f} GFLOP/s; "
-        f"bf16: {peak_bf16:.0f} GFLOP/s, at which a round's FLOPs alone take "
-        f"{flops / peak_bf16 / 1e6:.1f} ms (float32: {flops / peak / 1e6:.1f} ms). Median of {args.rounds} rounds. "
+        + (f"bf16: {peak_bf16:.0f} GFLOP/s, at which a round's FLOPs alone take {flops / peak_bf16 / 1e6:.1f} ms "
+           if has_bf16_matmul() else
+           f"bf16, emulated (no bf16 matrix instructions): a 512² product at {peak_bf16:.1f} GFLOP/s, at which a "
+           f"round's FLOPs alone take {flops / peak_bf16 / 1e6:,.0f} ms ")
+        + f"(float32: {flops / peak / 1e6:.1f} ms). Median of {args.rounds} rounds. "
         f"bf16 hardware: {bf16_hardware()}. Load average "
-        f"before the run: {load_before}.",
+        f"before the run: {load_before}."
+        + ("" if bf16_rows else " No bf16 round and no learning check: bf16 is emulated on this CPU "
+           "(`--emulated-bf16` times them anyway)."),
         "",
         "| row | median ms | min ms | GFLOP/s | of peak | note |",
         "|---|---:|---:|---:|---:|---|",
@@ -242,7 +258,8 @@ def main() -> None:
           f"{r['note']} |" for r in rows],
         "",
         f"Speed-up of the batched float32 round over the loop: **{loop_ms[0] / batched[0]:.1f}x** "
-        f"({batched[0]:.1f} ms vs {loop_ms[0]:.1f} ms); bf16 autocast: {loop_ms[0] / bf16[0]:.1f}x."
+        f"({batched[0]:.1f} ms vs {loop_ms[0]:.1f} ms)"
+        + (f"; bf16 autocast: {loop_ms[0] / bf16[0]:.1f}x." if bf16 else ".")
         + (f" oneDNN's float32 matmuls against MKL's in the batched round: {mkl[0] / batched[0]:.2f}x "
            f"({batched[0]:.1f} ms vs {mkl[0]:.1f} ms; the loop runs on torch's choice, MKL, as the reference "
            "would)." if mkl else ""),
