@@ -1,6 +1,7 @@
 """MAAC update-round speed, batched vs the per-agent-loop reference semantics, and training throughput.
 
-    python benchmarks/maac_update.py [--quick] [--threads 2] [--rounds 30] [--buffer-size 1000000]
+    python benchmarks/maac_update.py [--quick] [--threads 2] [--rounds 30] [--buffer-size 1000000] [--emulated-bf16]
+        [--name maac_update]
 
 One update round = sample a batch + critic update + policy updates + target update, on the paper's sizes:
 6 agents, our observation (50 numbers), 5 actions, batch 1024, hidden 128, 4 heads. Rows, measured in the same
@@ -12,9 +13,9 @@ run on the same buffer:
   fast path, ``MAAC(onednn_float32=True)``), and beside it the same round on torch's own choice of library
   (``onednn_float32=False``: MKL), which is the default row where the two are the same;
 * ``batched bf16 autocast``: the same under ``MAAC(bf16=True)`` (AMX matmuls), an option; only where the CPU has
-  bf16 matrix instructions (``has_bf16_matmul``), or with ``--emulated-bf16``: elsewhere torch emulates bf16 products,
-  on an AVX2-only CPU at about 1 GFLOP/s, so its rows and learning check would run for hours (the results file then
-  gives a small emulated product's rate instead);
+  bf16 matrix instructions (``has_bf16_matmul``; False too where the CPU's flags cannot be read), or with
+  ``--emulated-bf16``: elsewhere torch emulates bf16 products, on an AVX2-only CPU at about 1 GFLOP/s, so the row
+  takes minutes and its learning check hours (the results file then gives a small emulated product's rate instead);
 * the reference buffer's per-sample cost of standardising rewards over the whole filled buffer, which our
   buffer replaces with running sums (reported, not part of any round above).
 
@@ -23,8 +24,8 @@ transitions, batch 1024, on ForagingSemiClustered-v0) and the projected wall tim
 (35,000 episodes x 100 steps = 3.5M transitions = 140,000 rounds). FLOPs of a round are counted with
 ``torch.utils.flop_counter``; the fraction of peak uses a large float32 matmul measured in the same run, and the
 results also give a bf16 one's rate and the round's floor at each (its FLOPs alone at that peak).
-Without ``--quick`` it also trains the small test world with float32 and with bf16 (same seeds) to see whether
-bf16 changes learning. Writes benchmarks/results/maac_update.{csv,md}.
+Without ``--quick``, where the bf16 row runs, it also trains the small test world with float32 and with bf16 (same
+seeds) to see whether bf16 changes learning. Writes benchmarks/results/maac_update.{csv,md}.
 """
 
 from __future__ import annotations
@@ -244,12 +245,13 @@ def main() -> None:
         f"run{' (on oneDNN, as the default round runs them)' if onednn else ''}: {peak:.0f} GFLOP/s; "
         + (f"bf16: {peak_bf16:.0f} GFLOP/s, at which a round's FLOPs alone take {flops / peak_bf16 / 1e6:.1f} ms "
            if has_bf16_matmul() else
-           f"bf16, emulated (no bf16 matrix instructions): a 512² product at {peak_bf16:.1f} GFLOP/s, at which a "
+           f"bf16, emulated (no bf16 matrix instructions found): a 512² product at {peak_bf16:.1f} GFLOP/s, at which a "
            f"round's FLOPs alone take {flops / peak_bf16 / 1e6:,.0f} ms ")
         + f"(float32: {flops / peak / 1e6:.1f} ms). Median of {args.rounds} rounds. "
         f"bf16 hardware: {bf16_hardware()}. Load average "
         f"before the run: {load_before}."
-        + ("" if bf16_rows else " No bf16 round and no learning check: bf16 is emulated on this CPU "
+        + ("" if bf16_rows else " No bf16 round and no learning check: no bf16 matrix instructions found on this CPU, "
+           "where torch would emulate bf16 "
            "(`--emulated-bf16` times them anyway)."),
         "",
         "| row | median ms | min ms | GFLOP/s | of peak | note |",

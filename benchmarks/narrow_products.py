@@ -6,9 +6,12 @@ The per-agent output layers (the critic's Q head and the actors' last layer, ``A
 ``bmm((N, B, 128), (N, 128, 5))`` forward and ``bmm((N, 128, B), (N, B, 5))`` for their weight gradient. A product
 whose output is 5 wide can also be run with the 5 as its rows: ``bmm(W^T, x^T)^T`` and ``bmm(g^T, x)^T`` give the
 same numbers (to float round-off) with the operands' transposes as strided views, no copies. This times each form at
-the round's shapes (N = 6 agents, B = 1024 rows, float32 on torch's choice of library) and the two forms of the
-layer's whole forward and backward, and writes benchmarks/results/<name>.md. Nothing in the round uses the
-transposed forms yet: this is the measurement that decides whether it should, per library and CPU.
+the round's shapes (N = 6 agents, B = 1024 rows, float32 on torch's choice of library), and the layer's whole
+forward and backward by autograd of each form (for the transposed one autograd's input gradient is then the
+transposed ``bmm(W, g^T)``, not the ``bmm(g, W^T)`` of the table), and writes benchmarks/results/<name>.md. The
+timed transposed forward leaves its output a strided view: what later operators pay to read it is not counted.
+An output layer with its own backward (the forward and the weight gradient transposed) was tried in the round on
+an AVX2-only EPYC and not kept (docs/maac.md, Speed).
 """
 
 from __future__ import annotations
