@@ -17,26 +17,14 @@ an AVX2-only EPYC and not kept (docs/maac.md, Speed).
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 from pathlib import Path
 
 import torch as th
 
+from benchmarks.maac_update import median_ms
 from maac_sb3.common.machine import cpu_name, load_average
 
 RESULTS = Path(__file__).resolve().parent / "results"
-
-
-def median_ms(fn, repeats: int) -> float:
-    for _ in range(5):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times) * 1e3
 
 
 def main() -> None:
@@ -64,7 +52,7 @@ def main() -> None:
         ("reference: a square layer (N, B, 128) · (N, 128, 128)", "bmm(x, W)",
          (lambda sq: lambda: th.bmm(xd, sq))(th.randn(n, h, h, generator=g))),
     ]
-    rows = [(what, form, median_ms(fn, args.repeats)) for what, form, fn in products]
+    rows = [(what, form, median_ms(fn, args.repeats)[0]) for what, form, fn in products]
 
     def layer(transposed: bool):
         def run():
@@ -73,7 +61,7 @@ def main() -> None:
             x.grad = w.grad = None
         return run
 
-    whole = [(form, median_ms(layer(t), args.repeats)) for form, t in (("bmm(x, W)", False),
+    whole = [(form, median_ms(layer(t), args.repeats)[0]) for form, t in (("bmm(x, W)", False),
                                                                         ("bmm(W^T, x^T)^T", True))]
     with th.no_grad():
         plain = th.bmm(xd, wd)
