@@ -50,6 +50,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
     python benchmarks/paper/ablations.py --train n96 --skip-evaluation  # and at the reference's rate?
     for n in n96_s1 n96_s2; do  # its seeds, if it is to be stated against n48's five
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
+    python benchmarks/paper/ablations.py --train n48_spu200_2M --skip-evaluation  # the paper code's rate to 2M, from 0
     python benchmarks/paper/ablations.py --grid-only
 
 Every row trained before the presets took ``bf16: auto`` trained in float32 (its config.yml has no bf16 key); on a CPU
@@ -291,6 +292,15 @@ ABLATIONS["n48_buffer_3_5M_s7"] = replace(grid(
 ABLATIONS["n48_mid_2M"] = replace(ABLATIONS["n48_mid"], note=(
     "the grid's lead with mid-episode starts (n48_mid) from its 1M checkpoint on to 2M with the paper's 1M buffer "
     "(overwritten from 1M, as maac_semi from n48's 1M)"), budget=2_000_000, start="n48_mid")
+
+# The paper code's rate over twice the grid's budget: n48_spu200 was still rising at 1M on all three seeds (each best
+# on validation at its last mark), and the paper code trained for longer than 1M. Trained from 0, not from
+# n48_spu200's 1M: that run's folder is gone, so the first 1M is a new run from the same seed (another host's kernels
+# round differently, docs/results.md §3) and is read against itself, not against n48_spu200's table row. One seed.
+ABLATIONS["n48_spu200_2M"] = replace(ABLATIONS["n48_spu200"], note=(
+    "48 training resources and the paper code's update rate (4 rounds per 200 transitions) for 2M transitions with "
+    "the paper's 1M buffer (overwritten from 1M): does the paper code's rate catch up with the reference's given "
+    "twice the transitions?"), budget=2_000_000)
 
 # What turns the preset down once the 1M buffer overwrites (docs/results.md §3): the reward normaliser, whose mean
 # moves 2.5x as fast as with a buffer that keeps everything, or the transitions the critic loses. The normaliser's
