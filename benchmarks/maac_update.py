@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import csv
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -233,9 +234,7 @@ def main() -> None:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    command = "python benchmarks/maac_update.py" + (" --quick" if args.quick else "") + \
-        (" --emulated-bf16" if args.emulated_bf16 else "") + \
-        (f" --name {args.name}" if args.name != "maac_update" else "")
+    command = " ".join(["python benchmarks/maac_update.py", *sys.argv[1:]])  # as run: rerunnable as written
     lines = [
         "# MAAC update round: batched vs per-agent loop",
         "",

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 from pathlib import Path
 
 from benchmarks.checkouts import ROOT, run_in, worktree
@@ -70,6 +69,7 @@ def attention_rows(repeats: int = 30, bf16: bool = False) -> list[tuple[str, flo
 
     import torch as th
 
+    from benchmarks.maac_update import median_ms
     from maac_sb3.maac.attention import attention, attention_torch
 
     th.set_num_threads(2)
@@ -82,14 +82,7 @@ def attention_rows(repeats: int = 30, bf16: bool = False) -> list[tuple[str, flo
     cast = (lambda: th.autocast("cpu", dtype=th.bfloat16)) if bf16 else contextlib.nullcontext
 
     def timed(fn) -> float:
-        for _ in range(3):
-            fn()
-        times = []
-        for _ in range(repeats):
-            t = time.perf_counter()
-            fn()
-            times.append(time.perf_counter() - t)
-        return statistics.median(times) * 1e3
+        return median_ms(fn, repeats)[0]
 
     rows = []
     for name, core in (("torch operators", lambda: attention_torch(q, k, v, heads, mask)),
