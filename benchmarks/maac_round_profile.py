@@ -41,7 +41,8 @@ from maac_sb3.common.machine import cpu_name, load_average
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
 
-PRODUCTS = ("aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm")  # the kernels that compute; timed alone below
+# the kernels that compute, timed alone below; baddbmm_ is the critic's Q head accumulating its second product in place
+PRODUCTS = ("aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm", "aten::baddbmm_")
 MATMUL = {*PRODUCTS, "aten::addbmm", "aten::matmul", "aten::linear", "aten::_addmm_activation"}
 ADAM = {"aten::_fused_adam_", "aten::_fused_adamw_"}
 COPY = {"aten::copy_", "aten::fill_", "aten::zero_", "aten::zeros", "aten::empty", "aten::empty_strided",
@@ -94,8 +95,10 @@ def isolated_ms(op: str, shapes: tuple, dtype: str = "float", repeats: int = 50)
         fn = lambda: th.bmm(ins[0], ins[1])  # noqa: E731
     elif op == "aten::addmm":
         fn = lambda: th.addmm(ins[0], ins[1], ins[2])  # noqa: E731
-    else:
+    elif op == "aten::baddbmm":
         fn = lambda: th.baddbmm(ins[0], ins[1], ins[2])  # noqa: E731
+    else:  # aten::baddbmm_, accumulating into its first input as the round does
+        fn = lambda: ins[0].baddbmm_(ins[1], ins[2])  # noqa: E731
     return median_ms(fn, repeats, warmup=5)[0]
 
 

@@ -111,10 +111,24 @@ def loop_round(loop, model):
     return run
 
 
-def count_flops(model) -> float:
+def _baddbmm_inplace_flops(self_shape, a_shape, b_shape, *args, out_shape=None, **kwargs) -> int:
+    """FLOPs of ``out.baddbmm_(a, b)``: those of ``bmm(a, b)``, as torch counts the out-of-place ``baddbmm``."""
+    return 2 * a_shape[0] * a_shape[1] * a_shape[2] * b_shape[-1]
+
+
+# formulas torch's flop counter lacks: without them it counts the in-place product as 0
+IN_PLACE_FLOPS = {th.ops.aten.baddbmm_: _baddbmm_inplace_flops}
+
+
+def count_flops(model, formulas: dict | None = None) -> float:
+    """One update round's FLOPs by ``torch.utils.flop_counter``, with ``formulas`` added to its own (by default
+    IN_PLACE_FLOPS: the in-place ``baddbmm_`` with which the critic's Q head accumulates its second product, counted
+    as ``baddbmm`` is; the counter alone gives it 0, three products or 0.60 GFLOP of a 6.81 GFLOP round at the
+    paper's sizes)."""
     from torch.utils.flop_counter import FlopCounterMode
     data = model.replay_buffer.sample(model.batch_size)
-    with FlopCounterMode(display=False) as counter:
+    formulas = IN_PLACE_FLOPS if formulas is None else formulas
+    with FlopCounterMode(display=False, custom_mapping=formulas) as counter:
         model.update_round(data)
     return counter.get_total_flops()
 

@@ -1,5 +1,5 @@
 """flush_denormals reaches every torch thread: denormal inputs count as zero in a multi-threaded matmul; bf16;
-float32 matmuls on oneDNN."""
+float32 matmuls on oneDNN; the benchmarks' count of a round's FLOPs."""
 
 import torch as th
 
@@ -180,3 +180,16 @@ def test_maac_onednn_float32_round_equals_torchs_default_to_float32_round_off():
     assert all(th.equal(x, y) for x, y in zip(on_params, off_params)) is not onednn_float32_available()
     with pytest.raises(ValueError, match=r"MAAC.onednn_float32='auto' is not allowed: True or False"):
         small_model(onednn_float32="auto")
+
+
+
+def test_round_flop_count_includes_the_q_heads_in_place_products():
+    """torch's flop counter has no formula for the in-place ``baddbmm_`` with which each critic pass's Q head adds its
+    second product (x_i's half of the first layer): benchmarks/maac_update.py's count adds them, 2 N B H H FLOPs for
+    each of the round's three critic passes."""
+    from benchmarks.maac_update import count_flops, fill_buffer, make_model
+
+    model = make_model(2_000)
+    fill_buffer(model, 2_000)
+    n, b, h = model.n_agents, model.batch_size, model.policy.critic_hidden_dim
+    assert count_flops(model) - count_flops(model, formulas={}) == 3 * 2 * n * b * h * h
