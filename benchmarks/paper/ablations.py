@@ -51,6 +51,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
     for n in n96_s1 n96_s2; do  # its seeds, if it is to be stated against n48's five
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n48_spu200_2M --skip-evaluation  # the paper code's rate to 2M, from 0
+    python benchmarks/paper/ablations.py --train n48_spu200_2M_s1 --skip-evaluation  # and its seed 1
     python benchmarks/paper/ablations.py --grid-only
 
 Every row trained before the presets took ``bf16: auto`` trained in float32 (its config.yml has no bf16 key); on a CPU
@@ -301,6 +302,9 @@ ABLATIONS["n48_spu200_2M"] = replace(ABLATIONS["n48_spu200"], note=(
     "48 training resources and the paper code's update rate (4 rounds per 200 transitions) for 2M transitions with "
     "the paper's 1M buffer (overwritten from 1M): does the paper code's rate catch up with the reference's given "
     "twice the transitions?"), budget=2_000_000)
+# its training seed 1: do the first 1M (against n48_spu200_s1's 53.4) and the turn after it repeat?
+ABLATIONS["n48_spu200_2M_s1"] = replace(ABLATIONS["n48_spu200_2M"], note=f"{ABLATIONS['n48_spu200_2M'].note}; "
+                                        "training seed 1", seed=1)
 
 # What turns the preset down once the 1M buffer overwrites (docs/results.md §3): the reward normaliser, whose mean
 # moves 2.5x as fast as with a buffer that keeps everything, or the transitions the critic loses. The normaliser's
