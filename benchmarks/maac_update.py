@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import shlex
 import statistics
 import sys
 import time
@@ -248,7 +249,7 @@ def main() -> None:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    command = " ".join(["python benchmarks/maac_update.py", *sys.argv[1:]])  # as run: rerunnable as written
+    command = shlex.join(["python", "benchmarks/maac_update.py", *sys.argv[1:]])  # as run: rerunnable as written
     lines = [
         "# MAAC update round: batched vs per-agent loop",
         "",

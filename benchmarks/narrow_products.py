@@ -17,6 +17,7 @@ an AVX2-only EPYC and not kept (docs/maac.md, Speed).
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
 
@@ -71,7 +72,7 @@ def main() -> None:
         print(f"{what[:40]:40s} {form:36s} {ms:7.3f} ms")
     for form, ms in whole:
         print(f"layer forward+backward, {form:20s} {ms:7.3f} ms")
-    command = " ".join(["python benchmarks/narrow_products.py", *sys.argv[1:]])  # as run: rerunnable as written
+    command = shlex.join(["python", "benchmarks/narrow_products.py", *sys.argv[1:]])  # as run: rerunnable as written
     lines = [
         "# The round's narrow products, as they run and transposed",
         "",

@@ -294,10 +294,10 @@ ABLATIONS["n48_mid_2M"] = replace(ABLATIONS["n48_mid"], note=(
     "the grid's lead with mid-episode starts (n48_mid) from its 1M checkpoint on to 2M with the paper's 1M buffer "
     "(overwritten from 1M, as maac_semi from n48's 1M)"), budget=2_000_000, start="n48_mid")
 
-# The paper code's rate over twice the grid's budget: n48_spu200 was still rising at 1M on all three seeds (each best
-# on validation at its last mark), and the paper code trained for longer than 1M. Trained from 0, not from
-# n48_spu200's 1M: that run's folder is gone, so the first 1M is a new run from the same seed (another host's kernels
-# round differently, docs/results.md §3) and is read against itself, not against n48_spu200's table row. One seed.
+# The paper code's rate over twice the grid's budget: n48_spu200's argmax was highest at 1M, its last mark, on all
+# three seeds, and the paper code trained for longer than 1M. Trained from 0, not from n48_spu200's 1M: that run's
+# folder is gone, so the first 1M is a new run from the same seed (another host's kernels round differently,
+# docs/results.md §3) and is read against itself, not against n48_spu200's table row. One seed.
 ABLATIONS["n48_spu200_2M"] = replace(ABLATIONS["n48_spu200"], note=(
     "48 training resources and the paper code's update rate (4 rounds per 200 transitions) for 2M transitions with "
     "the paper's 1M buffer (overwritten from 1M): does the paper code's rate catch up with the reference's given "

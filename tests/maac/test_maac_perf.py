@@ -182,7 +182,6 @@ def test_maac_onednn_float32_round_equals_torchs_default_to_float32_round_off():
         small_model(onednn_float32="auto")
 
 
-
 def test_round_flop_count_includes_the_q_heads_in_place_products():
     """torch's flop counter has no formula for the in-place ``baddbmm_`` with which each critic pass's Q head adds its
     second product (x_i's half of the first layer): benchmarks/maac_update.py's count adds them, 2 N B H H FLOPs for
