@@ -249,9 +249,17 @@ ABLATIONS = {
     "n48_len200_spu200": grid("48 training resources, 200-step training episodes (the paper code's 48-resource run), "
                               "4 rounds per 200 transitions", "n_resources:48", "max_steps:200"),
 }
+# The paper code's rate over twice the grid's budget: n48_spu200's argmax was highest at 1M, its last mark, on all
+# three seeds, and the paper code trained for longer than 1M. Trained from 0, not from n48_spu200's 1M: that run's
+# folder is gone, so the first 1M is a new run from the same seed (another host's kernels round differently,
+# docs/results.md §3) and is read against itself, not against n48_spu200's table row. Its seeds from the loop below.
+ABLATIONS["n48_spu200_2M"] = replace(ABLATIONS["n48_spu200"], note=(
+    "48 training resources and the paper code's update rate (4 rounds per 200 transitions) for 2M transitions with "
+    "the paper's 1M buffer (overwritten from 1M): does the paper code's rate catch up with the reference's given "
+    "twice the transitions?"), budget=2_000_000)
 # training seeds 1 and 2 of the rows that lead, so a difference counts only beyond the spread between seeds
 for _base in ("n48", "n48_spu200", "n48_spu200_site", "n48_spu200_anneal", "n48_plan", "test_world_lookahead_bc",
-              "test_world_lookahead_site3_plan_bc", "n48_spu50", "n96_spu200", "n96"):
+              "test_world_lookahead_site3_plan_bc", "n48_spu50", "n96_spu200", "n96", "n48_spu200_2M"):
     for _seed in (1, 2):
         ABLATIONS[f"{_base}_s{_seed}"] = replace(ABLATIONS[_base], note=f"{ABLATIONS[_base].note}; training seed "
                                                  f"{_seed}", seed=_seed)
@@ -293,18 +301,6 @@ ABLATIONS["n48_buffer_3_5M_s7"] = replace(grid(
 ABLATIONS["n48_mid_2M"] = replace(ABLATIONS["n48_mid"], note=(
     "the grid's lead with mid-episode starts (n48_mid) from its 1M checkpoint on to 2M with the paper's 1M buffer "
     "(overwritten from 1M, as maac_semi from n48's 1M)"), budget=2_000_000, start="n48_mid")
-
-# The paper code's rate over twice the grid's budget: n48_spu200's argmax was highest at 1M, its last mark, on all
-# three seeds, and the paper code trained for longer than 1M. Trained from 0, not from n48_spu200's 1M: that run's
-# folder is gone, so the first 1M is a new run from the same seed (another host's kernels round differently,
-# docs/results.md §3) and is read against itself, not against n48_spu200's table row. One seed.
-ABLATIONS["n48_spu200_2M"] = replace(ABLATIONS["n48_spu200"], note=(
-    "48 training resources and the paper code's update rate (4 rounds per 200 transitions) for 2M transitions with "
-    "the paper's 1M buffer (overwritten from 1M): does the paper code's rate catch up with the reference's given "
-    "twice the transitions?"), budget=2_000_000)
-# its training seed 1: do the first 1M (against n48_spu200_s1's 53.4) and the turn after it repeat?
-ABLATIONS["n48_spu200_2M_s1"] = replace(ABLATIONS["n48_spu200_2M"], note=f"{ABLATIONS['n48_spu200_2M'].note}; "
-                                        "training seed 1", seed=1)
 
 # What turns the preset down once the 1M buffer overwrites (docs/results.md §3): the reward normaliser, whose mean
 # moves 2.5x as fast as with a buffer that keeps everything, or the transitions the critic loses. The normaliser's
