@@ -52,6 +52,7 @@ unless ``--remeasure``. The grid's runs, one after another, as a session queues 
         python benchmarks/paper/ablations.py --train $n --skip-evaluation; done
     python benchmarks/paper/ablations.py --train n48_spu200_2M --skip-evaluation  # the paper code's rate to 2M, from 0
     python benchmarks/paper/ablations.py --train n48_spu200_2M_s1 --skip-evaluation  # and its seed 1
+    python benchmarks/paper/ablations.py --train n48_spu200_2M_s2 --skip-evaluation  # and its seed 2
     python benchmarks/paper/ablations.py --grid-only
 
 Every row trained before the presets took ``bf16: auto`` trained in float32 (its config.yml has no bf16 key); on a CPU
