@@ -32,16 +32,14 @@ from __future__ import annotations
 
 import argparse
 import csv
-import shlex
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch as th
 
-from maac_sb3.common.machine import bf16_hardware, cpu_name, has_bf16_matmul, load_average
+from maac_sb3.common.machine import bf16_hardware, command_line, cpu_name, has_bf16_matmul, load_average
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
@@ -249,7 +247,7 @@ def main() -> None:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    command = shlex.join(["python", "benchmarks/maac_update.py", *sys.argv[1:]])  # as run: rerunnable as written
+    command = command_line("benchmarks/maac_update.py")
     lines = [
         "# MAAC update round: batched vs per-agent loop",
         "",

@@ -17,14 +17,12 @@ an AVX2-only EPYC and not kept (docs/maac.md, Speed).
 from __future__ import annotations
 
 import argparse
-import shlex
-import sys
 from pathlib import Path
 
 import torch as th
 
 from benchmarks.maac_update import median_ms
-from maac_sb3.common.machine import cpu_name, load_average
+from maac_sb3.common.machine import command_line, cpu_name, load_average
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -72,7 +70,7 @@ def main() -> None:
         print(f"{what[:40]:40s} {form:36s} {ms:7.3f} ms")
     for form, ms in whole:
         print(f"layer forward+backward, {form:20s} {ms:7.3f} ms")
-    command = shlex.join(["python", "benchmarks/narrow_products.py", *sys.argv[1:]])  # as run: rerunnable as written
+    command = command_line("benchmarks/narrow_products.py")
     lines = [
         "# The round's narrow products, as they run and transposed",
         "",

@@ -21,13 +21,12 @@ from __future__ import annotations
 
 import argparse
 import csv
-import sys
 import time
 from pathlib import Path
 
 import torch as th
 
-from maac_sb3.common.machine import cpu_name, load_average
+from maac_sb3.common.machine import command_line, cpu_name, load_average
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
@@ -123,9 +122,9 @@ def main() -> None:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    command = "python benchmarks/train_speed.py " + " ".join(sys.argv[1:])
+    command = command_line("benchmarks/train_speed.py")
     lines = ["# MAAC training speed", "",
-             f"`{command.strip()}` on {cpu_name()}, {args.threads} torch threads, torch {th.__version__}; load "
+             f"`{command}` on {cpu_name()}, {args.threads} torch threads, torch {th.__version__}; load "
              f"average (1, 5, 15 min) {load_before} before, "
              f"{load_after} after (the benchmark itself adds about 2).", "",
              f"`MAAC.learn` on `ForagingVecEnv(12, 'ForagingSemiClustered-v0', max_steps=100)`, the paper's "

@@ -19,13 +19,13 @@ import csv
 import json
 import os
 import re
-import sys
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from maac_sb3.common.evaluation import EpisodeResults, mean_ci, run_episodes
+from maac_sb3.common.machine import command_line
 from maac_sb3.common.seeds import TEST_SEED
 from maac_sb3.common.vec_env import ForagingVecEnv, config_for
 from maac_sb3.harness import (NAMES, HarnessError, check_env_id, check_model_fits, evaluation_env_kwargs, find_model,
@@ -307,7 +307,7 @@ def main(argv: list[str] | None = None) -> dict[str, EpisodeResults]:
         stem = output_stem(tags, env_id, args.max_steps, env_kwargs, seeds)
         meta = dict(env=env_id, episodes=args.episodes, max_steps=args.max_steps, seeds=seeds.tolist(),
                     env_kwargs=env_kwargs, models=sources,
-                    command="python -m maac_sb3.evaluate " + " ".join(sys.argv[1:] if argv is None else argv))
+                    command=command_line("-m", "maac_sb3.evaluate", argv=argv))
         for name, src in sources.items():  # the header: which world, and whether it is the training world
             print(f"{name} ({src['mode']}, {src['model']}): evaluated in {src['world']}, {src['trained_in']}")
         print()

@@ -37,3 +37,15 @@ def test_mkl_is_off_its_fast_path_on_a_non_intel_cpu_with_avx512(monkeypatch):
 def test_cpuinfo_reads_the_first_processor():
     info = M._cpuinfo()
     assert not info or "processor" in info
+
+
+def test_command_line_reruns_as_written(monkeypatch):
+    """A results file's command, quoted where an argument needs it: split as a shell would, it gives back the run's
+    arguments."""
+    import shlex
+
+    monkeypatch.setattr(M.sys, "argv", ["benchmarks/x.py", "--name", "a b", "--rates", "100"])
+    line = M.command_line("benchmarks/x.py")
+    assert line == "python benchmarks/x.py --name 'a b' --rates 100"
+    assert shlex.split(line)[2:] == ["--name", "a b", "--rates", "100"]
+    assert M.command_line("-m", "maac_sb3.evaluate", argv=[]) == "python -m maac_sb3.evaluate"

@@ -1,10 +1,10 @@
 """What a measurement depends on, described once: a run's manifest and every benchmark's results use this.
 
 :func:`machine` is the record (CPU, cores, torch, its threads, CUDA, Python); :func:`machine_line` its one-line
-form; :func:`code_version` the code a run trained with; :func:`load_average` and :func:`bf16_hardware` the extras
-some benchmarks print beside it; :func:`has_bf16_matmul` what ``MAAC(bf16="auto")`` decides by and
-:func:`mkl_off_its_fast_path` what ``MAAC(onednn_float32=True)`` does. torch is imported only when the record asks
-for it.
+form; :func:`code_version` the code a run trained with; :func:`command_line` the command a results file was written
+by; :func:`load_average` and :func:`bf16_hardware` the extras some benchmarks print beside it;
+:func:`has_bf16_matmul` what ``MAAC(bf16="auto")`` decides by and :func:`mkl_off_its_fast_path` what
+``MAAC(onednn_float32=True)`` does. torch is imported only when the record asks for it.
 """
 
 from __future__ import annotations
@@ -12,6 +12,8 @@ from __future__ import annotations
 import functools
 import os
 import platform
+import shlex
+import sys
 from typing import Any
 
 
@@ -87,6 +89,12 @@ def code_version() -> dict[str, Any] | None:
         return {"commit": git("rev-parse", "HEAD"), "dirty": bool(git("status", "--porcelain", "--untracked-files=no"))}
     except (OSError, subprocess.SubprocessError):
         return None
+
+
+def command_line(*program: str, argv: list[str] | None = None) -> str:
+    """The command as it was run, shell-quoted so that it reruns as written: ``python``, ``program`` (a script's path
+    from the repository's root, or ``-m`` and a module) and its arguments (``argv``, by default ``sys.argv[1:]``)."""
+    return shlex.join(["python", *program, *(sys.argv[1:] if argv is None else argv)])
 
 
 def load_average() -> tuple[float, float, float]:
